@@ -1,0 +1,24 @@
+"""sca-gym: learned self-collision avoidance in joint space for the iCub humanoid.
+
+Reproduces Koptev, Figueroa and Billard, "Real-Time Self-Collision Avoidance in Joint
+Space for Humanoid Robots" (RA-L 2021) on the iCubGazeboV2_5 model of ``icub-models``.
+"""
+
+from .joints import JOINT_GROUPS, JOINT_NAMES
+from .labels import COLLIDED, NEAR
+from .mesh_checker import MeshChecker
+from .robot import ICub
+from .submodels import SUBMODELS, Submodel, submodel
+
+__all__ = [
+    "COLLIDED",
+    "ICub",
+    "JOINT_GROUPS",
+    "JOINT_NAMES",
+    "MeshChecker",
+    "NEAR",
+    "SUBMODELS",
+    "Submodel",
+    "submodel",
+]
+__version__ = "0.1.0"

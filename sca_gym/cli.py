@@ -1,0 +1,106 @@
+"""The ``sca-gym`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+
+def _robot(args: argparse.Namespace):
+    from .robot import ICub
+
+    return ICub(args.model)
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from .collision_pairs import load_pairs
+    from .submodels import SUBMODELS
+
+    robot = _robot(args)
+    print(robot.summary())
+    pairs = load_pairs(robot)
+    print(f"\n{'SM':>3}  {'dim':>3}  {'mirror of':>9}  {'pairs':>5}  checked links / features")
+    for sm in SUBMODELS:
+        mirror = str(sm.mirror_of) if sm.mirror_of else "-"
+        print(f"{sm.number:>3}  {sm.dim:>3}  {mirror:>9}  {len(pairs[sm.number]):>5}  "
+              f"{sm.description()}")
+        print(f"{'':>28}features: {', '.join(sm.joints)}")
+    return 0
+
+
+def cmd_pairs(args: argparse.Namespace) -> int:
+    from .collision_pairs import PAIRS_FILE, derive_pairs, model_dir, write_pairs
+
+    robot = _robot(args)
+    out = args.out or os.path.join(model_dir(robot), PAIRS_FILE)
+    report = derive_pairs(robot, samples=args.samples, seed=args.seed, always=args.always,
+                          overlap=args.overlap, progress=True)
+    write_pairs(report, out)
+    for k, v in report["submodels"].items():
+        print(f"submodel {k:>2}: {len(v['checked']):>3} checked, "
+              f"{len(v['excluded']):>3} excluded  ({v['links']})")
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    return run_demo(_robot(args))
+
+
+def cmd_bench_mesh(args: argparse.Namespace) -> int:
+    from .benchmarks.mesh import run
+
+    return run(_robot(args), postures=args.postures, seed=args.seed, out=args.out)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sca-gym",
+        description="Learned self-collision avoidance in joint space for the iCub humanoid.")
+    parser.add_argument("--model", default="iCubGazeboV2_5",
+                        help="iCub model of icub-models (default: %(default)s)")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", help="print joints, limits and the ten submodels")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("pairs", help="derive the checked link pairs of every submodel")
+    p.add_argument("--samples", type=int, default=2000, help="uniform postures sampled")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--always", type=float, default=0.95,
+                   help="exclude pairs closer than 1 cm in at least this share of postures")
+    p.add_argument("--overlap", type=float, default=0.30,
+                   help="exclude pairs <= 3 joints apart closer than 1 cm in this share")
+    p.add_argument("--out", help="output JSON (default: the shipped file)")
+    p.set_defaults(func=cmd_pairs)
+
+    p = sub.add_parser("demo", help="robot summary and a mesh-checker demonstration")
+    p.set_defaults(func=cmd_demo)
+
+    bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench",
+                                                                      required=True)
+    p = bench.add_parser("mesh", help="cost of exact mesh labels: brute force vs cascade")
+    p.add_argument("--postures", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="write the results as JSON here")
+    p.set_defaults(func=cmd_bench_mesh)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    np.set_printoptions(precision=4, suppress=True)
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"sca-gym: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

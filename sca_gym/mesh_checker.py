@@ -1,0 +1,156 @@
+"""Exact self-collision distances of the iCub from its triangle meshes (python-fcl).
+
+:class:`MeshChecker` is the ground truth of the library: datasets are labelled with it
+and every learned model is judged against it. For each submodel it returns the minimum
+distance over the submodel's checked link pairs (``collision_pairs.json``).
+
+Cascade (default): a pair's exact mesh distance is computed only when its cheaper lower
+bounds (bounding spheres, then convex hulls) are below ``cutoff`` (default: the near
+threshold, 5 cm) and below the best exact distance found so far for that submodel
+(branch and bound, pairs visited by increasing hull distance). Hence
+
+* a distance below ``cutoff`` is exact, with the pair that attains it;
+* a distance at or above ``cutoff`` is a lower bound of the true distance (itself
+  >= ``cutoff``), so labels (collided < 1 cm, near < 5 cm, free) are exact.
+
+``cutoff=math.inf`` gives exact distances everywhere; ``cascade=False`` computes every
+pair's mesh distance (the brute-force reference). Overlapping meshes report 0: FCL gives
+no penetration depth for triangle meshes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+
+from .collision_pairs import load_pairs
+from .labels import COLLIDED, NEAR, classify
+from .robot import ICub
+from .scene import CollisionScene
+from .submodels import SUBMODELS
+
+__all__ = ["COLLIDED", "NEAR", "MeshChecker"]
+
+
+class MeshChecker:
+    """Minimum mesh distance per submodel.
+
+    Args:
+        robot: the robot; its collision meshes are loaded into FCL (about a second).
+        pairs_file: checked pairs; default: the file shipped for this robot model.
+        cascade: use the bound cascade (True) or brute force over all pairs (False).
+        cutoff: distances at or above it need not be exact (see the module docs).
+    """
+
+    def __init__(self, robot: ICub | None = None, pairs_file: str | None = None,
+                 cascade: bool = True, cutoff: float = NEAR) -> None:
+        self.robot = robot or ICub()
+        self.pairs = load_pairs(self.robot, pairs_file)
+        self.scene = CollisionScene(self.robot)
+        self.cascade = cascade
+        self.cutoff = cutoff if cascade else math.inf
+        index = self.scene.index
+        self._pairs = {k: (np.array([index[a] for a, _ in p], dtype=int),
+                           np.array([index[b] for _, b in p], dtype=int))
+                       for k, p in self.pairs.items()}
+
+    @property
+    def submodels(self) -> tuple[int, ...]:
+        return tuple(sm.number for sm in SUBMODELS)
+
+    def _select(self, submodels: Iterable[int] | None) -> list[int]:
+        if submodels is None:
+            return list(self.submodels)
+        chosen = [int(k) for k in submodels]
+        unknown = [k for k in chosen if k not in self._pairs]
+        if unknown:
+            raise ValueError(f"unknown submodels {unknown}; use numbers 1 to 10")
+        return chosen
+
+    # -- one posture -------------------------------------------------------------------
+    def _submodel_distance(self, k: int) -> tuple[float, int]:
+        """(distance, pair index) of submodel k at the scene's current posture."""
+        scene = self.scene
+        ia, ib = self._pairs[k]
+        if not self.cascade:
+            d = [scene.mesh_distance(a, b) for a, b in zip(ia, ib, strict=True)]
+            best = int(np.argmin(d))
+            return d[best], best
+        spheres = scene.lower_bounds(ia, ib)
+        near = np.flatnonzero(spheres < self.cutoff)
+        if near.size == 0:
+            best = int(np.argmin(spheres))
+            return float(spheres[best]), best
+        hulls = np.array([scene.hull_distance(ia[i], ib[i]) for i in near])
+        order = np.argsort(hulls)
+        best_d, best_i = math.inf, -1
+        for j in order:
+            if hulls[j] >= min(best_d, self.cutoff):
+                break
+            i = near[j]
+            d = scene.mesh_distance(ia[i], ib[i])
+            if d < best_d:
+                best_d, best_i = d, int(i)
+        if best_d < self.cutoff:
+            return best_d, best_i
+        # Nothing closer than the cutoff: report the smallest lower bound known.
+        bounds = spheres.copy()
+        bounds[near] = hulls
+        if best_i >= 0:
+            bounds[best_i] = best_d
+        best = int(np.argmin(bounds))
+        return float(bounds[best]), best
+
+    def _query(self, q: np.ndarray, chosen: list[int]) -> tuple[np.ndarray, list]:
+        self.scene.set_posture(q)
+        dist, pairs = np.empty(len(chosen)), []
+        for j, k in enumerate(chosen):
+            dist[j], i = self._submodel_distance(k)
+            pairs.append(self.pairs[k][i])
+        return dist, pairs
+
+    # -- public API --------------------------------------------------------------------
+    def query(self, q: object, submodels: Iterable[int] | None = None, clip: bool = False
+              ) -> tuple[np.ndarray, list]:
+        """Distances and closest pairs: ``(d, pairs)`` with ``d`` of shape (K,) or (N, K)
+        (K = number of submodels asked, default all 10, in metres) and ``pairs`` the
+        attaining ``(link_a, link_b)`` per entry (a list, or a list of lists)."""
+        q = self.robot.check_posture(q, clip)
+        chosen = self._select(submodels)
+        if q.ndim == 1:
+            return self._query(q, chosen)
+        results = [self._query(row, chosen) for row in q]
+        return np.array([r[0] for r in results]), [r[1] for r in results]
+
+    def distances(self, q: object, submodels: Iterable[int] | None = None,
+                  clip: bool = False) -> np.ndarray:
+        """Minimum distance per submodel (m), (10,) or (N, 10); see the module docs on
+        which values are exact."""
+        return self.query(q, submodels, clip)[0]
+
+    def closest_pairs(self, q: object, submodels: Iterable[int] | None = None,
+                      clip: bool = False) -> list:
+        """The link pair attaining each submodel's distance."""
+        return self.query(q, submodels, clip)[1]
+
+    def labels(self, q: object, submodels: Iterable[int] | None = None, clip: bool = False,
+               collided: float = COLLIDED, near: float = NEAR) -> np.ndarray:
+        """Label per submodel: 0 collided (< 1 cm), 1 near (< 5 cm), 2 free."""
+        if near > self.cutoff:
+            raise ValueError(f"near={near} exceeds this checker's cutoff={self.cutoff}")
+        return classify(self.distances(q, submodels, clip), collided, near)
+
+    def in_collision(self, q: object, threshold: float = COLLIDED, clip: bool = False
+                     ) -> bool | np.ndarray:
+        """True where any submodel is closer than ``threshold`` (1 cm: collided)."""
+        if threshold > self.cutoff:
+            raise ValueError(f"threshold={threshold} exceeds the cutoff={self.cutoff}")
+        d = self.distances(q, clip=clip)
+        hit = (d < threshold).any(axis=-1)
+        return bool(hit) if d.ndim == 1 else hit
+
+    def is_near(self, q: object, clip: bool = False) -> bool | np.ndarray:
+        """True where any submodel is closer than the near threshold (5 cm)."""
+        return self.in_collision(q, NEAR, clip)

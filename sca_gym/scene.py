@@ -1,0 +1,81 @@
+"""FCL scene of the iCub's collision links at one posture, with distance bounds.
+
+A :class:`CollisionScene` owns one set of FCL objects (they are not picklable: build one
+per process) and answers, for link pairs at the current posture:
+
+* :meth:`lower_bounds`: bounding-sphere bounds for many pairs at once (numpy);
+* :meth:`hull_distance`: convex-hull distance, a lower bound of the mesh distance;
+* :meth:`mesh_distance`: the exact triangle-mesh distance.
+
+FCL reports 0, not a negative penetration depth, for overlapping triangle meshes, so
+every distance here is >= 0 and "in contact" reads as 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import fcl
+import numpy as np
+
+from .geometry import load_link_geometry
+from .robot import ICub
+
+
+def _transform(pose: np.ndarray) -> fcl.Transform:
+    return fcl.Transform(pose[:3, :3], pose[:3, 3])
+
+
+class CollisionScene:
+    """The collision links of ``robot`` placed at a posture (fixed base)."""
+
+    def __init__(self, robot: ICub, links: Sequence[str] | None = None) -> None:
+        self.robot = robot
+        geometry = load_link_geometry(robot)
+        self.links: tuple[str, ...] = tuple(links or robot.collision_links)
+        self.index = {name: i for i, name in enumerate(self.links)}
+        geoms = [geometry[name] for name in self.links]
+        self._mesh = [fcl.CollisionObject(g.bvh()) for g in geoms]
+        self._hull = [fcl.CollisionObject(g.convex()) for g in geoms]
+        self._center = np.array([g.center for g in geoms])
+        self._radius = np.array([g.radius for g in geoms])
+        self.n_triangles = {g.name: len(g.faces) for g in geoms}
+        # Transforms are pushed to FCL lazily: only objects a query touches pay for it.
+        self._stamp = 0
+        self._mesh_stamp = np.full(len(geoms), -1)
+        self._hull_stamp = np.full(len(geoms), -1)
+        self.poses = np.tile(np.eye(4), (len(geoms), 1, 1))
+        self.centers = self._center.copy()
+
+    def set_posture(self, q: np.ndarray) -> None:
+        """Place the links at posture ``q`` (29,), radians, already validated."""
+        self.poses = self.robot.fixed.link_poses(q, self.links)
+        self.centers = np.einsum("lij,lj->li", self.poses[:, :3, :3], self._center)
+        self.centers += self.poses[:, :3, 3]
+        self._stamp += 1
+
+    def _placed(self, objects: list, stamps: np.ndarray, i: int):
+        if stamps[i] != self._stamp:
+            objects[i].setTransform(_transform(self.poses[i]))
+            stamps[i] = self._stamp
+        return objects[i]
+
+    def lower_bounds(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Bounding-sphere lower bounds of the distance for pairs (a[k], b[k]) (m)."""
+        gap = np.linalg.norm(self.centers[a] - self.centers[b], axis=1)
+        return np.maximum(gap - self._radius[a] - self._radius[b], 0.0)
+
+    def hull_distance(self, a: int, b: int) -> float:
+        """Distance between the convex hulls of links a and b (m), <= mesh distance."""
+        d = fcl.distance(self._placed(self._hull, self._hull_stamp, a),
+                         self._placed(self._hull, self._hull_stamp, b))
+        return max(float(d), 0.0)
+
+    def mesh_distance(self, a: int, b: int) -> float:
+        """Exact distance between the triangle meshes of links a and b (m); 0 on contact."""
+        oa = self._placed(self._mesh, self._mesh_stamp, a)
+        ob = self._placed(self._mesh, self._mesh_stamp, b)
+        # Contact is ~1000x cheaper to detect than a distance is to compute.
+        if fcl.collide(oa, ob, fcl.CollisionRequest(), fcl.CollisionResult()):
+            return 0.0
+        return max(float(fcl.distance(oa, ob)), 0.0)
