@@ -32,17 +32,36 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_pairs(args: argparse.Namespace) -> int:
-    from .collision_pairs import PAIRS_FILE, derive_pairs, model_dir, write_pairs
+    from .collision_pairs import PAIRS_FILE, derive_pairs, model_dir
+    from .io import write_json
 
     robot = _robot(args)
     out = args.out or os.path.join(model_dir(robot), PAIRS_FILE)
     report = derive_pairs(robot, samples=args.samples, seed=args.seed, always=args.always,
                           overlap=args.overlap, progress=True)
-    write_pairs(report, out)
+    write_json(report, out)
     for k, v in report["submodels"].items():
         print(f"submodel {k:>2}: {len(v['checked']):>3} checked, "
               f"{len(v['excluded']):>3} excluded  ({v['links']})")
     print(f"wrote {out}")
+    return 0
+
+
+def cmd_symmetry(args: argparse.Namespace) -> int:
+    from .collision_pairs import model_dir
+    from .io import write_json
+    from .symmetry import SYMMETRY_FILE, measure_symmetry
+
+    robot = _robot(args)
+    out = args.out or os.path.join(model_dir(robot), SYMMETRY_FILE)
+    report = measure_symmetry(robot, samples=args.samples, seed=args.seed)
+    write_json(report, out)
+    print(f"{'SM':>3}  {'max |d_k(Mq) - d_partner(q)| [mm]':>34}  {'99th pct [mm]':>13}")
+    for k, v in report["max_error_m"].items():
+        print(f"{k:>3}  {v * 1e3:>34.3f}  {report['p99_error_m'][k] * 1e3:>13.3f}")
+    verdict = "symmetric" if report["symmetric"] else "NOT symmetric"
+    print(f"{verdict} to {report['tolerance_m'] * 1e3:g} mm: learn {report['networks']} "
+          f"networks; wrote {out}")
     return 0
 
 
@@ -78,6 +97,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exclude pairs <= 3 joints apart closer than 1 cm in this share")
     p.add_argument("--out", help="output JSON (default: the shipped file)")
     p.set_defaults(func=cmd_pairs)
+
+    p = sub.add_parser("symmetry", help="measure the left/right mirror symmetry")
+    p.add_argument("--samples", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="output JSON (default: the shipped file)")
+    p.set_defaults(func=cmd_symmetry)
 
     p = sub.add_parser("demo", help="robot summary and a mesh-checker demonstration")
     p.set_defaults(func=cmd_demo)

@@ -15,7 +15,12 @@ A candidate pair of a submodel (:meth:`Submodel.candidate_pairs`) is excluded wh
   catches root_link against the upper leg and hip (close in 40-70 % of postures) whose
   meshes interpenetrate around the hip joints; the authors excluded the same
   root/torso-hip pairs on their model. The measured fractions of kept pairs stay far
-  below (see the ``close_fraction`` of each checked pair in the file).
+  below (see the ``close_fraction`` of each checked pair in the file); or
+* **constant distance**: the distance is the same (within 0.1 mm) in every one of the
+  first ``constant_samples`` postures and above the collided threshold: the two links
+  only turn about a common axis (``l_hip_1`` and ``r_hip_1``, both on the hip pitch
+  axis, 1.43 cm apart), so they can never collide and their distance says nothing
+  about the posture.
 
 The sampled postures are closed under the left/right mirror, so that a mirror-symmetric
 robot gets mirror-symmetric pair lists. Regenerate with ``sca-gym pairs``.
@@ -30,7 +35,7 @@ from importlib import resources
 
 import numpy as np
 
-from .labels import COLLIDED
+from .labels import COLLIDED, NEAR
 from .robot import ICub
 from .scene import CollisionScene
 from .submodels import SUBMODELS
@@ -102,7 +107,7 @@ def joints_between(robot: ICub) -> Callable[[str, str], int | None]:
 
 
 def derive_pairs(robot: ICub, samples: int = 2000, seed: int = 0, always: float = 0.95,
-                 overlap: float = 0.30, overlap_joints: int = 3,
+                 overlap: float = 0.30, overlap_joints: int = 3, constant_samples: int = 64,
                  threshold: float = COLLIDED, progress: bool = False) -> dict:
     """Derive checked and excluded pairs of every submodel; returns the JSON report."""
     why_adjacent = adjacency(robot)
@@ -120,6 +125,20 @@ def derive_pairs(robot: ICub, samples: int = 2000, seed: int = 0, always: float 
     half = robot.sample((samples + 1) // 2, rng)
     postures = np.vstack([half, robot.mirror(half)])[:samples]
     close = np.zeros(len(tested), dtype=np.int64)
+    # distance range of each pair over the first postures (inf where provably far)
+    d_min = np.full(len(tested), np.inf)
+    d_max = np.zeros(len(tested))
+    for q in postures[:constant_samples]:
+        scene.set_posture(q)
+        bounds = scene.lower_bounds(ia, ib)
+        for k in range(len(tested)):
+            d = (scene.mesh_distance(int(ia[k]), int(ib[k])) if bounds[k] < NEAR
+                 else np.inf)
+            d_min[k], d_max[k] = min(d_min[k], d), max(d_max[k], d)
+    with np.errstate(invalid="ignore"):  # inf - inf for pairs that stayed far apart
+        spread = d_max - d_min
+    constant = dict(zip(tested, (spread < 1e-4) & (d_min >= threshold), strict=True))
+    constant_d = dict(zip(tested, d_min, strict=True))
     iterator = postures
     if progress:
         from tqdm import tqdm
@@ -144,6 +163,7 @@ def derive_pairs(robot: ICub, samples: int = 2000, seed: int = 0, always: float 
                              "limits over all 29 joints, closed under the mirror"},
             "joint_overlap": {"threshold_m": threshold, "min_fraction": overlap,
                               "max_joints_apart": overlap_joints},
+            "constant_distance": {"tolerance_m": 1e-4, "samples": constant_samples},
         },
         "submodels": {},
     }
@@ -159,6 +179,9 @@ def derive_pairs(robot: ICub, samples: int = 2000, seed: int = 0, always: float 
             elif (reason is None and fraction[(a, b)] >= overlap and apart is not None
                   and apart <= overlap_joints):
                 reason = f"joint overlap: {apart} joints apart on one chain, {share}"
+            elif reason is None and constant[(a, b)]:
+                reason = (f"constant distance: {constant_d[(a, b)] * 100:.2f} cm in all "
+                          f"{constant_samples} postures checked")
             if reason is None:
                 checked.append({"pair": [a, b], "close_fraction": round(fraction[(a, b)], 4)})
             else:
@@ -166,15 +189,6 @@ def derive_pairs(robot: ICub, samples: int = 2000, seed: int = 0, always: float 
         report["submodels"][str(sm.number)] = {
             "links": sm.description(), "checked": checked, "excluded": excluded}
     return report
-
-
-def write_pairs(report: dict, path: str) -> None:
-    """Write the report atomically (temporary file, then rename)."""
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as fh:
-        json.dump(report, fh, indent=1)
-        fh.write("\n")
-    os.replace(tmp, path)
 
 
 def load_pairs(robot: ICub, path: str | None = None) -> dict[int, tuple[tuple[str, str], ...]]:

@@ -70,8 +70,14 @@ class MeshChecker:
         return chosen
 
     # -- one posture -------------------------------------------------------------------
-    def _submodel_distance(self, k: int) -> tuple[float, int]:
-        """(distance, pair index) of submodel k at the scene's current posture."""
+    def _submodel_distance(self, k: int, levels: tuple[float, float] | None = None
+                           ) -> tuple[float, int]:
+        """(distance, pair index) of submodel k at the scene's current posture.
+
+        With ``levels = (collided, near)`` only the label must come out exact: once a
+        pair is known below ``near``, only pairs that could be below ``collided`` are
+        still looked at, and the search stops at the first pair below ``collided``.
+        """
         scene = self.scene
         ia, ib = self._pairs[k]
         if not self.cascade:
@@ -85,14 +91,19 @@ class MeshChecker:
             return float(spheres[best]), best
         hulls = np.array([scene.hull_distance(ia[i], ib[i]) for i in near])
         order = np.argsort(hulls)
-        best_d, best_i = math.inf, -1
+        best_d, best_i, limit = math.inf, -1, self.cutoff
         for j in order:
-            if hulls[j] >= min(best_d, self.cutoff):
+            if hulls[j] >= min(best_d, limit):
                 break
             i = near[j]
             d = scene.mesh_distance(ia[i], ib[i])
             if d < best_d:
                 best_d, best_i = d, int(i)
+            if levels is not None:
+                if best_d < levels[0]:
+                    break
+                if best_d < levels[1]:
+                    limit = levels[0]
         if best_d < self.cutoff:
             return best_d, best_i
         # Nothing closer than the cutoff: report the smallest lower bound known.
@@ -103,25 +114,33 @@ class MeshChecker:
         best = int(np.argmin(bounds))
         return float(bounds[best]), best
 
-    def _query(self, q: np.ndarray, chosen: list[int]) -> tuple[np.ndarray, list]:
+    def _query(self, q: np.ndarray, chosen: list[int],
+               levels: tuple[float, float] | None = None) -> tuple[np.ndarray, list]:
         self.scene.set_posture(q)
         dist, pairs = np.empty(len(chosen)), []
         for j, k in enumerate(chosen):
-            dist[j], i = self._submodel_distance(k)
+            dist[j], i = self._submodel_distance(k, levels)
             pairs.append(self.pairs[k][i])
         return dist, pairs
 
     # -- public API --------------------------------------------------------------------
-    def query(self, q: object, submodels: Iterable[int] | None = None, clip: bool = False
-              ) -> tuple[np.ndarray, list]:
+    def query(self, q: object, submodels: Iterable[int] | None = None, clip: bool = False,
+              levels: tuple[float, float] | None = None) -> tuple[np.ndarray, list]:
         """Distances and closest pairs: ``(d, pairs)`` with ``d`` of shape (K,) or (N, K)
         (K = number of submodels asked, default all 10, in metres) and ``pairs`` the
-        attaining ``(link_a, link_b)`` per entry (a list, or a list of lists)."""
+        attaining ``(link_a, link_b)`` per entry (a list, or a list of lists).
+
+        ``levels=(collided, near)`` trades exact distances for speed: only the label
+        of each distance (below collided, below near, or not) is then guaranteed."""
         q = self.robot.check_posture(q, clip)
         chosen = self._select(submodels)
+        if levels is not None and not self.cascade:
+            levels = None
+        if levels is not None and max(levels) > self.cutoff:
+            raise ValueError(f"label thresholds {levels} exceed the cutoff={self.cutoff}")
         if q.ndim == 1:
-            return self._query(q, chosen)
-        results = [self._query(row, chosen) for row in q]
+            return self._query(q, chosen, levels)
+        results = [self._query(row, chosen, levels) for row in q]
         return np.array([r[0] for r in results]), [r[1] for r in results]
 
     def distances(self, q: object, submodels: Iterable[int] | None = None,
@@ -137,17 +156,15 @@ class MeshChecker:
 
     def labels(self, q: object, submodels: Iterable[int] | None = None, clip: bool = False,
                collided: float = COLLIDED, near: float = NEAR) -> np.ndarray:
-        """Label per submodel: 0 collided (< 1 cm), 1 near (< 5 cm), 2 free."""
-        if near > self.cutoff:
-            raise ValueError(f"near={near} exceeds this checker's cutoff={self.cutoff}")
-        return classify(self.distances(q, submodels, clip), collided, near)
+        """Label per submodel: 0 collided (< 1 cm), 1 near (< 5 cm), 2 free; (10,) or
+        (N, 10). Exact, and faster than :meth:`distances` (see :meth:`query`)."""
+        d = self.query(q, submodels, clip, levels=(collided, near))[0]
+        return classify(d, collided, near)
 
     def in_collision(self, q: object, threshold: float = COLLIDED, clip: bool = False
                      ) -> bool | np.ndarray:
         """True where any submodel is closer than ``threshold`` (1 cm: collided)."""
-        if threshold > self.cutoff:
-            raise ValueError(f"threshold={threshold} exceeds the cutoff={self.cutoff}")
-        d = self.distances(q, clip=clip)
+        d = self.query(q, clip=clip, levels=(threshold, threshold))[0]
         hit = (d < threshold).any(axis=-1)
         return bool(hit) if d.ndim == 1 else hit
 

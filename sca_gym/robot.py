@@ -144,6 +144,24 @@ class ICub:
                 digest.update(fh.read())
         return digest.hexdigest()
 
+    def resolved_urdf(self) -> str:
+        """Path of a copy of the URDF whose ``package://`` mesh paths are absolute, for
+        tools that do not resolve ROS packages (PyBullet). Written once per model into
+        the temporary directory, atomically."""
+        import tempfile
+
+        folder = os.path.join(tempfile.gettempdir(), "sca-gym")
+        path = os.path.join(folder, f"{self.model_name}-{self.model_hash[:16]}.urdf")
+        if not os.path.exists(path):
+            os.makedirs(folder, exist_ok=True)
+            with open(self.urdf_path) as fh:
+                text = fh.read().replace("package://", self.package_dir + os.sep)
+            tmp = f"{path}.{os.getpid()}.tmp"
+            with open(tmp, "w") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        return path
+
     # -- joints --------------------------------------------------------------------------
     @property
     def n_joints(self) -> int:

@@ -21,6 +21,10 @@ import numpy as np
 from .geometry import load_link_geometry
 from .robot import ICub
 
+# GJK on the hulls converges to about 1e-6 m; the bound is lowered by this much so that
+# it stays a lower bound of the mesh distance.
+HULL_TOLERANCE = 1e-5
+
 
 def _transform(pose: np.ndarray) -> fcl.Transform:
     return fcl.Transform(pose[:3, :3], pose[:3, 3])
@@ -66,10 +70,10 @@ class CollisionScene:
         return np.maximum(gap - self._radius[a] - self._radius[b], 0.0)
 
     def hull_distance(self, a: int, b: int) -> float:
-        """Distance between the convex hulls of links a and b (m), <= mesh distance."""
+        """Lower bound of the mesh distance of links a and b from their convex hulls (m)."""
         d = fcl.distance(self._placed(self._hull, self._hull_stamp, a),
                          self._placed(self._hull, self._hull_stamp, b))
-        return max(float(d), 0.0)
+        return max(float(d) - HULL_TOLERANCE, 0.0)
 
     def mesh_distance(self, a: int, b: int) -> float:
         """Exact distance between the triangle meshes of links a and b (m); 0 on contact."""

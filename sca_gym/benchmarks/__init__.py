@@ -1,0 +1,1 @@
+"""Benchmarks behind ``sca-gym bench``: medians and ratios, run side by side."""

@@ -1,0 +1,13 @@
+import pytest
+
+from sca_gym import ICub, MeshChecker
+
+
+@pytest.fixture(scope="session")
+def robot() -> ICub:
+    return ICub()
+
+
+@pytest.fixture(scope="session")
+def checker(robot) -> MeshChecker:
+    return MeshChecker(robot)

@@ -1,0 +1,129 @@
+"""MeshChecker: reference postures, cascade vs brute force, independent distances."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from sca_gym import COLLIDED, NEAR, MeshChecker
+from sca_gym.geometry import load_link_geometry
+from sca_gym.labels import LABEL_COLLIDED, LABEL_FREE, LABEL_NEAR
+from sca_gym.postures import posture
+
+
+def test_zero_posture_collides_forearm_or_hand_with_hip(robot, checker):
+    q = robot.zero()
+    assert checker.in_collision(q)
+    d, pairs = checker.query(q)
+    assert d[1] < COLLIDED  # submodel 2: left arm vs left leg
+    assert d[5] < COLLIDED  # submodel 6: right arm vs right leg
+    arm, leg = pairs[1]
+    assert arm in ("l_forearm", "l_wrist_1", "l_hand") and leg.startswith("l_hip")
+
+
+def test_relaxed_posture_is_free(robot, checker):
+    q = posture("home", robot)
+    assert not checker.in_collision(q)
+    assert checker.distances(q).min() >= COLLIDED
+    assert (checker.labels(q) != LABEL_COLLIDED).all()
+
+
+def test_hands_through_each_other_collide_in_submodel_1_only(robot, checker):
+    q = posture("hands_crossed", robot)
+    d = checker.distances(q)
+    assert d[0] == 0.0  # meshes overlap: FCL reports 0, never a negative depth
+    assert (d[1:] >= COLLIDED).all()
+    assert list(checker.labels(q)).count(LABEL_COLLIDED) == 1
+
+
+def test_cascade_labels_and_distances_equal_brute_force(robot, checker):
+    brute = MeshChecker(robot, cascade=False)
+    q = robot.sample(10, np.random.default_rng(7))
+    exact = brute.distances(q)
+    np.testing.assert_array_equal(checker.labels(q), brute.labels(q))
+    d = checker.distances(q)
+    below = exact < checker.cutoff
+    np.testing.assert_allclose(d[below], exact[below], atol=1e-9)
+    # at or above the cutoff the cascade reports a valid lower bound above the cutoff
+    assert (d[~below] >= checker.cutoff).all() and (d[~below] <= exact[~below] + 1e-9).all()
+    exact_everywhere = MeshChecker(robot, cutoff=math.inf).distances(q[:8])
+    np.testing.assert_allclose(exact_everywhere, exact[:8], atol=1e-9)
+
+
+def test_labels_follow_the_thresholds(robot, checker):
+    q = robot.sample(40, np.random.default_rng(11))
+    d = MeshChecker(robot, cutoff=math.inf).distances(q)
+    labels = checker.labels(q)
+    assert (labels[d < COLLIDED] == LABEL_COLLIDED).all()
+    assert (labels[(d >= COLLIDED) & (d < NEAR)] == LABEL_NEAR).all()
+    assert (labels[d >= NEAR] == LABEL_FREE).all()
+    np.testing.assert_array_equal(checker.in_collision(q), (d < COLLIDED).any(axis=1))
+    np.testing.assert_array_equal(checker.is_near(q), (d < NEAR).any(axis=1))
+
+
+def _surface_points(geometry, n: int, seed: int) -> np.ndarray:
+    import trimesh
+
+    points, _ = trimesh.sample.sample_surface(geometry.trimesh(), n, seed=seed)
+    return np.vstack([points, geometry.vertices])
+
+
+@pytest.mark.parametrize("link_a, link_b", [
+    ("l_forearm", "r_forearm"), ("l_hand", "l_upper_leg"), ("r_hand", "chest"),
+    ("l_lower_leg", "r_lower_leg"),
+])
+def test_mesh_distance_matches_dense_point_clouds(robot, checker, link_a, link_b):
+    """An independent distance: nearest neighbours between dense surface samples
+    (scipy KD-tree) can only over-estimate the exact distance, by less than 1 mm."""
+    scene = checker.scene
+    a, b = scene.index[link_a], scene.index[link_b]
+    rng = np.random.default_rng(0)
+    for q in robot.sample(4000, rng):
+        scene.set_posture(q)
+        if scene.lower_bounds(np.array([a]), np.array([b]))[0] > 0.04:
+            continue
+        if not 0.002 < scene.hull_distance(a, b) < 0.04:
+            continue
+        d = scene.mesh_distance(a, b)
+        if 0.002 < d < 0.05:
+            break
+    else:
+        pytest.fail(f"no posture with {link_a} and {link_b} 2-50 mm apart")
+    geometry = load_link_geometry(robot)
+    clouds = []
+    for k, name in ((a, link_a), (b, link_b)):
+        local = _surface_points(geometry[name], 300_000, seed=k)
+        pose = scene.poses[k]
+        clouds.append(local @ pose[:3, :3].T + pose[:3, 3])
+    cloud_d, _ = cKDTree(clouds[1]).query(clouds[0], k=1, distance_upper_bound=d + 0.01)
+    assert cloud_d.min() >= d - 1e-6
+    assert cloud_d.min() - d < 1e-3
+
+
+def test_hull_bounds_the_mesh_distance(robot, checker):
+    scene = checker.scene
+    ia, ib = checker._pairs[2]
+    for q in robot.sample(5, np.random.default_rng(3)):
+        scene.set_posture(q)
+        spheres = scene.lower_bounds(ia, ib)
+        for k in range(0, len(ia), 7):
+            hull = scene.hull_distance(ia[k], ib[k])
+            mesh = scene.mesh_distance(ia[k], ib[k])
+            assert spheres[k] <= hull + 1e-9
+            assert hull <= mesh
+
+
+def test_bad_input(robot, checker):
+    with pytest.raises(ValueError, match="shape"):
+        checker.distances(np.zeros(30))
+    with pytest.raises(ValueError, match="NaN"):
+        checker.in_collision(np.full(29, np.nan))
+    q = robot.zero()
+    q[robot.index("l_hip_roll")] = 3.0
+    with pytest.raises(ValueError, match="l_hip_roll"):
+        checker.labels(q)
+    assert checker.distances(q, clip=True).shape == (10,)
+    with pytest.raises(ValueError, match="unknown submodels"):
+        checker.distances(robot.zero(), submodels=[11])
+    assert checker.distances(robot.sample(3, 0), submodels=[1, 8]).shape == (3, 2)
