@@ -15,6 +15,16 @@ def _robot(args: argparse.Namespace):
     return ICub(args.model)
 
 
+def _save(robot, report: dict, out: str | None, filename: str) -> str:
+    """Write a report to ``out`` or, by default, over the file shipped for ``robot``."""
+    from .collision_pairs import model_dir
+    from .io import write_json
+
+    path = out or os.path.join(model_dir(robot), filename)
+    write_json(report, path)
+    return path
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from .collision_pairs import load_pairs
     from .submodels import SUBMODELS
@@ -32,14 +42,12 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_pairs(args: argparse.Namespace) -> int:
-    from .collision_pairs import PAIRS_FILE, derive_pairs, model_dir
-    from .io import write_json
+    from .collision_pairs import PAIRS_FILE, derive_pairs
 
     robot = _robot(args)
-    out = args.out or os.path.join(model_dir(robot), PAIRS_FILE)
     report = derive_pairs(robot, samples=args.samples, seed=args.seed, always=args.always,
                           overlap=args.overlap, progress=True)
-    write_json(report, out)
+    out = _save(robot, report, args.out, PAIRS_FILE)
     for k, v in report["submodels"].items():
         print(f"submodel {k:>2}: {len(v['checked']):>3} checked, "
               f"{len(v['excluded']):>3} excluded  ({v['links']})")
@@ -48,14 +56,11 @@ def cmd_pairs(args: argparse.Namespace) -> int:
 
 
 def cmd_symmetry(args: argparse.Namespace) -> int:
-    from .collision_pairs import model_dir
-    from .io import write_json
     from .symmetry import SYMMETRY_FILE, measure_symmetry
 
     robot = _robot(args)
-    out = args.out or os.path.join(model_dir(robot), SYMMETRY_FILE)
     report = measure_symmetry(robot, samples=args.samples, seed=args.seed)
-    write_json(report, out)
+    out = _save(robot, report, args.out, SYMMETRY_FILE)
     print(f"{'SM':>3}  {'max |d_k(Mq) - d_partner(q)| [mm]':>34}  {'99th pct [mm]':>13}")
     for k, v in report["max_error_m"].items():
         print(f"{k:>3}  {v * 1e3:>34.3f}  {report['p99_error_m'][k] * 1e3:>13.3f}")
