@@ -63,11 +63,12 @@ class MeshChecker:
     def _select(self, submodels: Iterable[int] | None) -> list[int]:
         if submodels is None:
             return list(self.submodels)
-        chosen = [int(k) for k in submodels]
-        unknown = [k for k in chosen if k not in self._pairs]
+        chosen = list(submodels)
+        unknown = [k for k in chosen if not isinstance(k, int | np.integer)
+                   or k not in self._pairs]
         if unknown:
             raise ValueError(f"unknown submodels {unknown}; use numbers 1 to 10")
-        return chosen
+        return [int(k) for k in chosen]
 
     # -- one posture -------------------------------------------------------------------
     def _submodel_distance(self, k: int, levels: tuple[float, float] | None = None

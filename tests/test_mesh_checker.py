@@ -126,4 +126,6 @@ def test_bad_input(robot, checker):
     assert checker.distances(q, clip=True).shape == (10,)
     with pytest.raises(ValueError, match="unknown submodels"):
         checker.distances(robot.zero(), submodels=[11])
+    with pytest.raises(ValueError, match="unknown submodels"):
+        checker.distances(robot.zero(), submodels=["2"])
     assert checker.distances(robot.sample(3, 0), submodels=[1, 8]).shape == (3, 2)
