@@ -18,11 +18,13 @@ def test_help_lists_subcommands():
         assert command in out.stdout
 
 
-def test_info_prints_joints_and_submodels(capsys):
+def test_info_prints_joints_and_submodels(capsys, robot):
     assert main(["info"]) == 0
     out = capsys.readouterr().out
-    assert out.count(" rad") == 0  # the table header carries the units
-    assert "l_wrist_yaw" in out and "neck held at 0" in out
+    assert "neck held at 0" in out
+    for name, lo, hi in zip(robot.joint_names, robot.lower, robot.upper, strict=True):
+        assert any(name in line and f"{lo:.4f}" in line and f"{hi:.4f}" in line
+                   for line in out.splitlines()), name
     lines = [line for line in out.splitlines() if line.strip()[:3].strip().isdigit()]
     assert len(lines) >= 29 + 10
     assert "left arm vs right arm" in out and "features: l_shoulder_pitch" in out
