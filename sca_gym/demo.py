@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from .labels import LABEL_NAMES
+from .labels import LABEL_COLLIDED, LABEL_NAMES, classify
 from .mesh_checker import MeshChecker
 from .postures import posture
 from .robot import ICub
@@ -26,8 +26,9 @@ def run_demo(robot: ICub) -> int:
         t = time.perf_counter()
         d, pairs = checker.query(q)
         dt = (time.perf_counter() - t) * 1e3
-        labels = checker.labels(q)
-        print(f"\nposture '{name}': {'COLLIDED' if checker.in_collision(q) else 'free'}"
+        labels = classify(d)  # d is exact below the 5 cm cutoff: the labels are exact
+        collided = (labels == LABEL_COLLIDED).any()
+        print(f"\nposture '{name}': {'COLLIDED' if collided else 'free'}"
               f"  ({dt:.1f} ms for ten submodel distances)")
         for sm, dist, pair, label in zip(SUBMODELS, d, pairs, labels, strict=True):
             exact = "" if dist < checker.cutoff else " (lower bound)"

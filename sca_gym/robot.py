@@ -18,6 +18,7 @@ import icub_models
 import numpy as np
 
 from .checks import as_batch, check_limits
+from .io import write_text
 from .joints import HELD_JOINTS, JOINT_NAMES, MIRROR_FLIPPED, mirror_name
 from .kinematics import Kinematics
 
@@ -155,11 +156,7 @@ class ICub:
         if not os.path.exists(path):
             os.makedirs(folder, exist_ok=True)
             with open(self.urdf_path) as fh:
-                text = fh.read().replace("package://", self.package_dir + os.sep)
-            tmp = f"{path}.{os.getpid()}.tmp"
-            with open(tmp, "w") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
+                write_text(fh.read().replace("package://", self.package_dir + os.sep), path)
         return path
 
     # -- joints --------------------------------------------------------------------------

@@ -31,11 +31,9 @@ def run(robot: ICub, postures: int = 200, seed: int = 0, out: str | None = None)
     q = robot.sample(postures, np.random.default_rng(seed))
     brute = MeshChecker(robot, cascade=False)
     cascade = MeshChecker(robot)
-    rows = {}
     labels_b, t_b = _timed(brute.labels, q, "brute force, whole body")
     labels_c, t_c = _timed(cascade.labels, q, "cascade, whole body")
     _, t_d = _timed(cascade.distances, q, "cascade distances, whole body")
-    rows["whole body label"] = (t_b, t_c)
     per_sm = {}
     for sm in SUBMODELS:
         _, tb = _timed(lambda x, k=sm.number: brute.labels(x, [k]), q[: max(20, postures // 5)],
