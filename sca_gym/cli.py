@@ -76,6 +76,38 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(_robot(args))
 
 
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from .dataset import DatasetConfig, generate_dataset
+    from .labels import COLLIDED, NEAR
+
+    config = DatasetConfig(
+        submodel=args.submodel, size=args.size, seed=args.seed, margin=args.margin,
+        near_band=args.near_band if args.near_band is not None else NEAR - COLLIDED,
+        ratios=None if args.uniform else tuple(args.ratios), balance=args.balance,
+        budget=args.budget, chunk_size=args.chunk_size, quantize=args.quantize,
+        robot=args.model)
+    manifest = generate_dataset(config, args.out, workers=args.workers, backend=args.backend,
+                                ray_address=args.ray_address, progress=not args.quiet)
+    dep = manifest["departure_from_uniform"]
+    print(f"{args.out}: {manifest['records']} records {manifest['counts']}; uniform label "
+          f"rates {dep['uniform_label_rates']}; perturbed share {dep['perturbed_share']:.2f}")
+    return 0
+
+
+def cmd_pack(args: argparse.Namespace) -> int:
+    from .dataset import load_dataset, pack_dataset
+
+    size = pack_dataset(load_dataset(args.dataset), args.file)
+    print(f"wrote {args.file} ({size / 1e6:.2f} MB)")
+    return 0
+
+
+def cmd_bench_dataset(args: argparse.Namespace) -> int:
+    from .benchmarks.dataset import run
+
+    return run(_robot(args), records=args.records, seed=args.seed, out=args.out)
+
+
 def cmd_bench_mesh(args: argparse.Namespace) -> int:
     from .benchmarks.mesh import run
 
@@ -112,8 +144,44 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="robot summary and a mesh-checker demonstration")
     p.set_defaults(func=cmd_demo)
 
+    p = sub.add_parser("dataset", help="generate (or resume) a submodel's dataset")
+    p.add_argument("--submodel", type=int, required=True, help="1..10 (paper Table I)")
+    p.add_argument("--size", type=int, required=True, help="number of records")
+    p.add_argument("--out", required=True, help="dataset folder (created; resumable)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="worker processes (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", help="address of a running Ray cluster (ray backend)")
+    p.add_argument("--margin", type=float, default=0.01,
+                   help="collided threshold in metres (default: %(default)s)")
+    p.add_argument("--near-band", type=float,
+                   help="width of the near band above the margin, m (default 0.04)")
+    p.add_argument("--ratios", type=float, nargs=3, default=(0.5, 0.35, 0.15),
+                   metavar=("COLLIDED", "NEAR", "FREE"), help="bucket shares")
+    p.add_argument("--uniform", action="store_true",
+                   help="keep every uniform sample (unbalanced test sets)")
+    p.add_argument("--balance", choices=("perturb", "none"), default="perturb",
+                   help="balancing heuristic for buckets uniform sampling fills slowly")
+    p.add_argument("--budget", type=int, default=50, help="max proposals per record")
+    p.add_argument("--chunk-size", type=int, default=2000)
+    p.add_argument("--quantize", type=int, help="snap features to 2**bits grid cells")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_dataset)
+
+    p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
+    p.add_argument("dataset", help="dataset folder")
+    p.add_argument("file", help="output .npz")
+    p.set_defaults(func=cmd_pack)
+
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench",
                                                                       required=True)
+    p = bench.add_parser("dataset", help="labelled samples per second per core")
+    p.add_argument("--records", type=int, default=2000, help="records per submodel")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="write the results as JSON here")
+    p.set_defaults(func=cmd_bench_dataset)
+
     p = bench.add_parser("mesh", help="cost of exact mesh labels: brute force vs cascade")
     p.add_argument("--postures", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)

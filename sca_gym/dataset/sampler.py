@@ -1,0 +1,170 @@
+"""Drawing one chunk of labelled postures (paper Section IV-A, plus balancing).
+
+A chunk is filled from batches of *proposals*, each labelled by the exact
+:class:`~sca_gym.MeshChecker` (distance exact below the near threshold):
+
+* **uniform** proposals: the submodel's features uniform in [0, 1] (its joints uniform
+  within their limits), every other joint at :meth:`ICub.zero`;
+* **perturbed** proposals (``balance="perturb"``): a posture already found below the
+  near threshold in this chunk, plus Gaussian noise of a log-uniform scale in
+  [0.01, 0.1] (normalised units), reflected back into [0, 1]. They are used only while
+  some bucket's measured uniform acceptance rate is below ``min_uniform_rate``, and
+  make up half of each batch then (three quarters once only such buckets are
+  left, the last quarter staying uniform to find new seeds). Perturbations target the
+  short buckets: seeds are collided postures for the collided bucket, near ones for the
+  near bucket. Because perturbed postures join the pool they are
+  drawn from, the pool walks through the whole boundary region rather than sitting on
+  the first few postures found (arm vs arm collides in ~1 % of uniform postures).
+
+Buckets: *collided* takes d < margin, *near* takes margin <= d < near, *free* takes any
+uniform proposal with d >= margin (no distance requirement; perturbed proposals never
+go there, so the free bucket stays a sample of the uniform free space).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..labels import LABEL_COLLIDED, LABEL_NEAR, classify
+from ..mesh_checker import MeshChecker
+from ..submodels import submodel
+from .config import DatasetConfig
+
+SOURCE_UNIFORM, SOURCE_PERTURBED = 0, 1
+SOURCES = ("uniform", "perturbed")
+BATCH = 64  #: proposals labelled per step
+POOL = 4096  #: boundary postures kept as perturbation seeds
+_SIGMA = (0.01, 0.1)  #: range of the perturbation scale, normalised units
+_WARMUP = 128  #: uniform proposals before acceptance rates are trusted
+
+
+def chunk_seed(config: DatasetConfig, index: int) -> np.random.SeedSequence:
+    """The seed of chunk ``index``: independent of workers and backend."""
+    return np.random.SeedSequence([config.seed, index])
+
+
+def _reflect(x: np.ndarray) -> np.ndarray:
+    x = np.mod(x, 2.0)
+    return np.where(x > 1.0, 2.0 - x, x)
+
+
+def _snap(x: np.ndarray, bits: int | None) -> np.ndarray:
+    """Round to float32 (the stored precision) or to grid cell centres."""
+    if bits is not None:
+        levels = 2**bits
+        x = (np.minimum(np.floor(x * levels), levels - 1) + 0.5) / levels
+    return x.astype(np.float32)
+
+
+def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> dict:
+    """Records of chunk ``index``: a dict of arrays ``features`` (n, dim) float32,
+    ``label`` (n,) int8 (0 collided, 1 near, 2 free), ``distance`` (n,) float32 in
+    metres (exact below ``config.near``, a lower bound above), ``pair`` (n,) int16 index
+    into the submodel's checked pairs, ``bucket`` and ``source`` (n,) int8; and
+    ``stats``, a JSON-ready dict of proposals and acceptance."""
+    if checker.cutoff < config.near:
+        raise ValueError(f"the checker's cutoff {checker.cutoff} m is below the near "
+                         f"threshold {config.near} m: distances would not be exact")
+    sm = submodel(config.submodel)
+    robot = checker.robot
+    rng = np.random.default_rng(chunk_seed(config, index))
+    rows = config.chunk_rows(index)
+    need = np.array(config.quotas(rows))
+    pair_index = {p: i for i, p in enumerate(checker.pairs[sm.number])}
+    held = robot.zero()
+    lo, span = robot.lower[sm.features], (robot.upper - robot.lower)[sm.features]
+
+    out = {k: [] for k in ("features", "label", "distance", "pair", "bucket", "source")}
+    pools = [np.empty((POOL, sm.dim), dtype=np.float32) for _ in range(2)]
+    pool_n = [0, 0]  # postures seen per label (collided, near); ring buffers of POOL
+    uniform_labels = np.zeros(3, dtype=np.int64)  # uniform proposals per label
+    proposed = np.zeros(2, dtype=np.int64)
+    accepted = np.zeros((3, 2), dtype=np.int64)  # bucket x source
+    t0 = time.perf_counter()
+
+    def slow(bucket: int) -> bool:
+        n = uniform_labels.sum()
+        if n < _WARMUP:
+            return False
+        hits = uniform_labels[bucket] if bucket < 2 else n - uniform_labels[LABEL_COLLIDED]
+        return hits / n < config.min_uniform_rate
+
+    while need.sum() > 0 and proposed.sum() < config.budget * rows:
+        m = min(BATCH, int(need[2])) if config.uniform else BATCH
+        # Perturb around postures of the buckets that uniform sampling fills too slowly:
+        # half of the batch while other buckets still want uniform proposals, three
+        # quarters once only slow buckets are left (uniform proposals keep finding new,
+        # independent seeds).
+        targets = [b for b in (0, 1) if need[b] > 0 and slow(b) and pool_n[0] + pool_n[1]]
+        n_pert = 0
+        if config.balance == "perturb" and targets:
+            rest = any(need[b] > 0 and b not in targets for b in range(3))
+            n_pert = m // 2 if rest else m - m // 4
+        x = np.empty((m, sm.dim))
+        x[: m - n_pert] = rng.random((m - n_pert, sm.dim))
+        if n_pert:
+            weights = np.array([need[b] if b in targets else 0 for b in (0, 1)], float)
+            which = rng.choice(2, n_pert, p=weights / weights.sum())
+            for b in (0, 1):
+                sel = np.flatnonzero(which == b)
+                src = b if pool_n[b] else 1 - b  # fall back on the other pool
+                seeds = pools[src][rng.integers(0, min(pool_n[src], POOL), sel.size)]
+                sigma = np.exp(rng.uniform(*np.log(_SIGMA), (sel.size, 1)))
+                x[m - n_pert + sel] = _reflect(
+                    seeds + sigma * rng.standard_normal((sel.size, sm.dim)))
+        x = _snap(x, config.quantize)
+        source = np.repeat(np.array([SOURCE_UNIFORM, SOURCE_PERTURBED], dtype=np.int8),
+                           [m - n_pert, n_pert])
+        q = np.tile(held, (m, 1))
+        q[:, sm.features] = lo + x.astype(np.float64) * span
+        dist, pairs = checker.query(q, [sm.number])
+        dist = dist[:, 0]
+        label = classify(dist, config.margin, config.near)
+        proposed += np.bincount(source, minlength=2)
+        uniform_labels += np.bincount(label[source == SOURCE_UNIFORM], minlength=3)
+        for i in range(m):
+            lab, src = int(label[i]), int(source[i])
+            if lab != 2:  # below the near threshold: a perturbation seed
+                pools[lab][pool_n[lab] % POOL] = x[i]
+                pool_n[lab] += 1
+            if config.uniform:
+                bucket = 2
+            elif lab == LABEL_COLLIDED:
+                bucket = 0
+            elif lab == LABEL_NEAR and need[1] > 0:
+                bucket = 1
+            else:
+                bucket = 2 if src == SOURCE_UNIFORM else -1
+            if bucket < 0 or need[bucket] == 0:
+                continue
+            need[bucket] -= 1
+            accepted[bucket, src] += 1
+            out["features"].append(x[i])
+            out["label"].append(lab)
+            out["distance"].append(dist[i])
+            out["pair"].append(pair_index[tuple(pairs[i][0])])
+            out["bucket"].append(bucket)
+            out["source"].append(src)
+
+    n = len(out["label"])
+    records = {
+        "features": np.array(out["features"], dtype=np.float32).reshape(n, sm.dim),
+        "label": np.array(out["label"], dtype=np.int8),
+        "distance": np.array(out["distance"], dtype=np.float32),
+        "pair": np.array(out["pair"], dtype=np.int16),
+        "bucket": np.array(out["bucket"], dtype=np.int8),
+        "source": np.array(out["source"], dtype=np.int8),
+    }
+    records["stats"] = {
+        "index": index,
+        "rows": rows,
+        "records": n,
+        "shortfall": need.tolist(),
+        "proposed": dict(zip(SOURCES, proposed.tolist(), strict=True)),
+        "uniform_labels": uniform_labels.tolist(),
+        "accepted": accepted.tolist(),
+        "seconds": time.perf_counter() - t0,
+    }
+    return records
