@@ -55,6 +55,33 @@ class MeshChecker:
         self._pairs = {k: (np.array([index[a] for a, _ in p], dtype=int),
                            np.array([index[b] for _, b in p], dtype=int))
                        for k, p in self.pairs.items()}
+        self._fk: dict = {}  # per submodel: batch kinematics of its links, for screening
+
+    def sphere_bounds(self, q: np.ndarray, submodel: int) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding-sphere lower bounds for a batch, without FCL: ``(bound, pair)``, the
+        smallest bound over the submodel's pairs (N,) in metres and the index of its
+        pair. Where ``bound >= cutoff`` it is exactly what :meth:`query` returns (no
+        pair gets closer than the cutoff), so callers may skip :meth:`query` there.
+
+        ``q``: (N, 29) validated postures (radians)."""
+        if submodel not in self._fk:
+            from .batch_kinematics import BatchForwardKinematics
+
+            ia, ib = self._pairs[submodel]
+            used = np.unique(np.concatenate([ia, ib]))
+            links = [self.scene.links[i] for i in used]
+            slot = {int(g): i for i, g in enumerate(used)}
+            self._fk[submodel] = (BatchForwardKinematics(self.robot, links),
+                                  self.scene._center[used], self.scene._radius[used],
+                                  np.array([slot[int(i)] for i in ia]),
+                                  np.array([slot[int(i)] for i in ib]))
+        fk, center, radius, a, b = self._fk[submodel]
+        poses = fk.poses(q)
+        centers = np.einsum("nlij,lj->nli", poses[:, :, :3, :3], center) + poses[:, :, :3, 3]
+        gap = np.linalg.norm(centers[:, a] - centers[:, b], axis=2)
+        bounds = np.maximum(gap - radius[a] - radius[b], 0.0)
+        best = np.argmin(bounds, axis=1)
+        return bounds[np.arange(len(q)), best], best
 
     @property
     def submodels(self) -> tuple[int, ...]:

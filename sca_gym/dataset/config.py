@@ -42,6 +42,8 @@ class DatasetConfig:
             "none" is plain rejection sampling.
         min_uniform_rate: a bucket is balanced by the heuristic when its measured
             uniform acceptance rate is below this.
+        family: at most this many perturbed records descend from one uniform posture
+            (see :mod:`sca_gym.dataset.sampler`).
         budget: at most ``budget * rows`` proposals per chunk; buckets still short then
             are reported, not looped on.
         chunk_size: records per chunk file.
@@ -58,6 +60,7 @@ class DatasetConfig:
     ratios: tuple[float, float, float] | None = RATIOS
     balance: str = "perturb"
     min_uniform_rate: float = 0.2
+    family: int = 4
     budget: int = 50
     chunk_size: int = 2000
     quantize: int | None = None
@@ -84,6 +87,8 @@ class DatasetConfig:
         if self.quantize is not None and not (isinstance(self.quantize, int)
                                               and 2 <= self.quantize <= 16):
             raise ValueError(f"quantize must be None or 2..16 bits, got {self.quantize!r}")
+        if not isinstance(self.family, int) or self.family < 1:
+            raise ValueError(f"family must be a positive integer, got {self.family!r}")
         if self.budget < 1:
             raise ValueError(f"budget must be >= 1 proposal per record, got {self.budget}")
 

@@ -10,11 +10,13 @@ A chunk is filled from batches of *proposals*, each labelled by the exact
   [0.01, 0.1] (normalised units), reflected back into [0, 1]. They are used only while
   some bucket's measured uniform acceptance rate is below ``min_uniform_rate``, and
   make up half of each batch then (three quarters once only such buckets are
-  left, the last quarter staying uniform to find new seeds). Perturbations target the
+  left, the last quarter staying uniform to find new seeds). Every uniform posture
+  below the near threshold founds a *family*; its perturbed descendants are seeds in
+  turn, but a family contributes at most ``family`` perturbed records, so the records
+  descend from many independent uniform postures and cover the whole boundary region,
+  not the neighbourhood of the first few found. Perturbations target the
   short buckets: seeds are collided postures for the collided bucket, near ones for the
-  near bucket. Because perturbed postures join the pool they are
-  drawn from, the pool walks through the whole boundary region rather than sitting on
-  the first few postures found (arm vs arm collides in ~1 % of uniform postures).
+  near bucket.
 
 Buckets: *collided* takes d < margin, *near* takes margin <= d < near, *free* takes any
 uniform proposal with d >= margin (no distance requirement; perturbed proposals never
@@ -23,6 +25,7 @@ go there, so the free bucket stays a sample of the uniform free space).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -64,9 +67,9 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
     metres (exact below ``config.near``, a lower bound above), ``pair`` (n,) int16 index
     into the submodel's checked pairs, ``bucket`` and ``source`` (n,) int8; and
     ``stats``, a JSON-ready dict of proposals and acceptance."""
-    if checker.cutoff < config.near:
-        raise ValueError(f"the checker's cutoff {checker.cutoff} m is below the near "
-                         f"threshold {config.near} m: distances would not be exact")
+    if not config.near <= checker.cutoff < math.inf:
+        raise ValueError(f"the checker's cutoff {checker.cutoff} m must be finite and at "
+                         f"least the near threshold {config.near} m")
     sm = submodel(config.submodel)
     robot = checker.robot
     rng = np.random.default_rng(chunk_seed(config, index))
@@ -77,8 +80,12 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
     lo, span = robot.lower[sm.features], (robot.upper - robot.lower)[sm.features]
 
     out = {k: [] for k in ("features", "label", "distance", "pair", "bucket", "source")}
+    # Perturbation seeds per label (collided, near): features and family (the uniform
+    # posture each descends from); ring buffers of POOL entries.
     pools = [np.empty((POOL, sm.dim), dtype=np.float32) for _ in range(2)]
-    pool_n = [0, 0]  # postures seen per label (collided, near); ring buffers of POOL
+    roots = [np.empty(POOL, dtype=np.int64) for _ in range(2)]
+    pool_n = [0, 0]
+    family: list[int] = []  # records accepted per family
     uniform_labels = np.zeros(3, dtype=np.int64)  # uniform proposals per label
     proposed = np.zeros(2, dtype=np.int64)
     accepted = np.zeros((3, 2), dtype=np.int64)  # bucket x source
@@ -91,43 +98,72 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
         hits = uniform_labels[bucket] if bucket < 2 else n - uniform_labels[LABEL_COLLIDED]
         return hits / n < config.min_uniform_rate
 
+    def eligible(b: int) -> np.ndarray:
+        n = min(pool_n[b], POOL)
+        counts = np.asarray(family)[roots[b][:n]] if n else np.zeros(0)
+        return np.flatnonzero(counts < config.family)
+
     while need.sum() > 0 and proposed.sum() < config.budget * rows:
         m = min(BATCH, int(need[2])) if config.uniform else BATCH
         # Perturb around postures of the buckets that uniform sampling fills too slowly:
         # half of the batch while other buckets still want uniform proposals, three
-        # quarters once only slow buckets are left (uniform proposals keep finding new,
-        # independent seeds).
-        targets = [b for b in (0, 1) if need[b] > 0 and slow(b) and pool_n[0] + pool_n[1]]
-        n_pert = 0
-        if config.balance == "perturb" and targets:
-            rest = any(need[b] > 0 and b not in targets for b in range(3))
-            n_pert = m // 2 if rest else m - m // 4
-        x = np.empty((m, sm.dim))
-        x[: m - n_pert] = rng.random((m - n_pert, sm.dim))
+        # quarters once only slow buckets are left; none while every family is spent.
+        n_pert, seeds_of = 0, {}
+        if config.balance == "perturb":
+            targets = [b for b in (0, 1) if need[b] > 0 and slow(b)]
+            seeds_of = {b: eligible(b) for b in (0, 1)} if targets else {}
+            if targets and any(seeds_of[b].size for b in (0, 1)):
+                rest = any(need[b] > 0 and b not in targets for b in range(3))
+                n_pert = m // 2 if rest else m - m // 4
+        uniform = rng.random((m, sm.dim))
+        x = uniform.copy()
+        parent = np.full(m, -1, dtype=np.int64)
         if n_pert:
             weights = np.array([need[b] if b in targets else 0 for b in (0, 1)], float)
+            weights = np.where([seeds_of[b].size > 0 for b in (0, 1)], weights, 0.0)
+            if weights.sum() == 0:  # the short bucket's pool is spent: use the other one
+                weights = np.array([seeds_of[b].size > 0 for b in (0, 1)], float)
             which = rng.choice(2, n_pert, p=weights / weights.sum())
+            slots = m - n_pert + np.arange(n_pert)
             for b in (0, 1):
-                sel = np.flatnonzero(which == b)
-                src = b if pool_n[b] else 1 - b  # fall back on the other pool
-                seeds = pools[src][rng.integers(0, min(pool_n[src], POOL), sel.size)]
+                sel = slots[which == b]
+                if sel.size == 0:
+                    continue
+                pick = seeds_of[b][rng.integers(0, seeds_of[b].size, sel.size)]
                 sigma = np.exp(rng.uniform(*np.log(_SIGMA), (sel.size, 1)))
-                x[m - n_pert + sel] = _reflect(
-                    seeds + sigma * rng.standard_normal((sel.size, sm.dim)))
+                x[sel] = _reflect(pools[b][pick] + sigma * rng.standard_normal(
+                    (sel.size, sm.dim)))
+                parent[sel] = roots[b][pick]
+            # No family gets more perturbations than it may still contribute; the
+            # slots over its allowance keep their uniform draw.
+            for root in np.unique(parent[slots]):
+                over = slots[parent[slots] == root][config.family - family[root]:]
+                parent[over] = -1
+                x[over] = uniform[over]
+        source = (parent >= 0).astype(np.int8)
         x = _snap(x, config.quantize)
-        source = np.repeat(np.array([SOURCE_UNIFORM, SOURCE_PERTURBED], dtype=np.int8),
-                           [m - n_pert, n_pert])
         q = np.tile(held, (m, 1))
         q[:, sm.features] = lo + x.astype(np.float64) * span
-        dist, pairs = checker.query(q, [sm.number])
-        dist = dist[:, 0]
+        # Screen the batch with bounding spheres: a proposal whose bound is at least the
+        # checker's cutoff gets exactly the checker's answer without an FCL call.
+        dist, pair = checker.sphere_bounds(q, sm.number)
+        close = np.flatnonzero(dist < checker.cutoff)
+        if close.size:
+            d, pairs = checker.query(q[close], [sm.number])
+            dist[close] = d[:, 0]
+            pair[close] = [pair_index[tuple(p[0])] for p in pairs]
         label = classify(dist, config.margin, config.near)
         proposed += np.bincount(source, minlength=2)
         uniform_labels += np.bincount(label[source == SOURCE_UNIFORM], minlength=3)
         for i in range(m):
             lab, src = int(label[i]), int(source[i])
+            root = int(parent[i])
             if lab != 2:  # below the near threshold: a perturbation seed
-                pools[lab][pool_n[lab] % POOL] = x[i]
+                if root < 0:  # a uniform posture starts a new family
+                    root = len(family)
+                    family.append(0)
+                slot = pool_n[lab] % POOL
+                pools[lab][slot], roots[lab][slot] = x[i], root
                 pool_n[lab] += 1
             if config.uniform:
                 bucket = 2
@@ -137,14 +173,17 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
                 bucket = 1
             else:
                 bucket = 2 if src == SOURCE_UNIFORM else -1
-            if bucket < 0 or need[bucket] == 0:
+            if (bucket < 0 or need[bucket] == 0
+                    or (src == SOURCE_PERTURBED and family[root] >= config.family)):
                 continue
             need[bucket] -= 1
             accepted[bucket, src] += 1
+            if src == SOURCE_PERTURBED:
+                family[root] += 1
             out["features"].append(x[i])
             out["label"].append(lab)
             out["distance"].append(dist[i])
-            out["pair"].append(pair_index[tuple(pairs[i][0])])
+            out["pair"].append(pair[i])
             out["bucket"].append(bucket)
             out["source"].append(src)
 
@@ -165,6 +204,7 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
         "proposed": dict(zip(SOURCES, proposed.tolist(), strict=True)),
         "uniform_labels": uniform_labels.tolist(),
         "accepted": accepted.tolist(),
+        "families": len(family),
         "seconds": time.perf_counter() - t0,
     }
     return records

@@ -13,6 +13,7 @@ configuration key, index); a chunk that fails is a :class:`CorruptChunk`, never 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zipfile
@@ -139,6 +140,14 @@ class Dataset:
     @property
     def config(self) -> DatasetConfig:
         return DatasetConfig.from_dict(self.manifest["config"])
+
+    @property
+    def content_hash(self) -> str:
+        """SHA-256 over the records (features, labels, distances): identifies the data."""
+        h = hashlib.sha256()
+        for a in (self.features, self.label, self.distance):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
 
     def collided(self, margin: float | None = None) -> np.ndarray:
         """Boolean (N,): distance below ``margin`` (default: the dataset's margin).

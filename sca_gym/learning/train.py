@@ -1,0 +1,131 @@
+"""Training the boundary network of one submodel (paper Section IV-C).
+
+Cross-entropy on the two outputs (collided, free) of the 50-30-10 tanh network, with
+Adam on mini-batches, the learning rate halved when the validation loss stalls, and
+validation-based stopping: training ends when validation accuracy has not improved
+for ``patience`` epochs (or at ``max_epochs`` / ``max_minutes``), and the weights of the
+best validation epoch are kept. The validation split is drawn from the training data
+with the seed; the held-out test sets are never seen. Deterministic under a seed on a
+given device and thread count.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .network import HIDDEN, Network
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyper-parameters of :func:`train_network` (defaults used for the shipped models)."""
+
+    seed: int = 0
+    hidden: tuple[int, ...] = HIDDEN
+    val_share: float = 0.1
+    batch_size: int = 2048
+    lr: float = 3e-3
+    max_epochs: int = 400
+    patience: int = 40
+    max_minutes: float = 15.0
+    device: str = "auto"  #: "auto" (CUDA when present), "cpu" or "cuda"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _device(name: str):
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' asked for, but torch sees no CUDA device")
+    return torch.device(name)
+
+
+def train_network(features: np.ndarray, collided: np.ndarray, config: TrainConfig = TrainConfig(),
+                  progress: bool = False) -> tuple[Network, dict]:
+    """Train on features (N, dim) in [0, 1] and labels ``collided`` (N,) bool.
+
+    Returns the network of the best validation epoch and a history dict (epochs,
+    seconds, best validation accuracy, per-epoch losses)."""
+    import torch
+    from torch import nn
+
+    x = np.asarray(features, dtype=np.float32)
+    y = np.asarray(collided, dtype=bool)
+    if x.ndim != 2 or len(x) != len(y):
+        raise ValueError(f"features {x.shape} and labels {y.shape} do not match")
+    if y.all() or not y.any():
+        raise ValueError("the training labels hold a single class; check the margin")
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    order = rng.permutation(len(x))
+    n_val = max(1, int(round(config.val_share * len(x))))
+    val, train = order[:n_val], order[n_val:]
+    device = _device(config.device)
+    target = torch.as_tensor(np.where(y, 0, 1), dtype=torch.long)  # 0 collided, 1 free
+    xt, yt = torch.as_tensor(x[train]).to(device), target[train].to(device)
+    xv, yv = torch.as_tensor(x[val]).to(device), target[val].to(device)
+
+    widths = (x.shape[1], *config.hidden, 2)
+    layers: list[nn.Module] = []
+    for i in range(len(widths) - 1):
+        layers.append(nn.Linear(widths[i], widths[i + 1]))
+        if i < len(widths) - 2:
+            layers.append(nn.Tanh())
+    net = nn.Sequential(*layers).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=8)
+    loss_fn = nn.CrossEntropyLoss()
+    gen = torch.Generator().manual_seed(config.seed)
+
+    best_acc, best_state, best_epoch, history = -1.0, None, 0, []
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.max_epochs, unit="epoch", desc="training")
+    for epoch in range(1, config.max_epochs + 1):
+        net.train()
+        perm = torch.randperm(len(xt), generator=gen).to(device)
+        total = 0.0
+        for start in range(0, len(xt), config.batch_size):
+            idx = perm[start:start + config.batch_size]
+            opt.zero_grad(set_to_none=True)
+            loss = loss_fn(net(xt[idx]), yt[idx])
+            loss.backward()
+            opt.step()
+            total += float(loss) * len(idx)
+        net.eval()
+        with torch.no_grad():
+            out = net(xv)
+            val_loss = float(loss_fn(out, yv))
+            val_acc = float((out.argmax(1) == yv).float().mean())
+        sched.step(val_loss)
+        history.append({"epoch": epoch, "train_loss": total / len(xt), "val_loss": val_loss,
+                        "val_accuracy": val_acc})
+        if val_acc > best_acc:
+            best_acc, best_epoch = val_acc, epoch
+            best_state = {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}
+        if bar is not None:
+            bar.set_postfix(val_acc=f"{val_acc:.4f}", best=f"{best_acc:.4f}")
+            bar.update()
+        if (epoch - best_epoch >= config.patience
+                or time.perf_counter() - t0 > 60 * config.max_minutes):
+            break
+    if bar is not None:
+        bar.close()
+    linear = [m for m in layers if isinstance(m, nn.Linear)]
+    net.load_state_dict(best_state)
+    network = Network([m.weight.detach().cpu().double().numpy() for m in linear],
+                      [m.bias.detach().cpu().double().numpy() for m in linear])
+    info = {"epochs": len(history), "best_epoch": best_epoch, "val_accuracy": best_acc,
+            "seconds": time.perf_counter() - t0, "train_samples": len(train),
+            "val_samples": n_val, "device": str(device), "history": history}
+    return network, info
