@@ -102,6 +102,44 @@ def cmd_pack(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    import shlex
+
+    from .dataset import load_dataset
+    from .learning import TrainConfig, train_model
+
+    held = load_dataset(args.data).config.submodel
+    if held != args.submodel:
+        raise ValueError(f"{args.data} holds a dataset of submodel {held}, not {args.submodel}")
+    config = TrainConfig(seed=args.seed, max_epochs=args.max_epochs,
+                         max_minutes=args.max_minutes, device=args.device)
+    model = train_model(args.data, args.out, method=args.method, margin=args.margin,
+                        config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
+                        progress=not args.quiet)
+    t = model.card["training"]
+    print(f"submodel {args.submodel}: validation accuracy {t['val_accuracy']:.4f} after "
+          f"{t['epochs']} epochs (best {t['best_epoch']}), {t['seconds']:.0f} s; wrote "
+          f"{args.out}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .io import write_json
+    from .learning import evaluate_model, load_model, model_files
+
+    model = load_model(args.model_dir, args.submodel, _robot(args))
+    metrics = evaluate_model(model, args.data, args.margin)
+    print(f"submodel {args.submodel} on {args.data} ({metrics['samples']} postures, margin "
+          f"{metrics['margin_m']} m):")
+    for k in ("accuracy", "TPR", "TNR", "TN", "TP", "FN", "FP", "false_free_rate"):
+        print(f"  {k:<16}{metrics[k]:.4f}")
+    if args.record:
+        model.card.setdefault("metrics", {})[args.record] = metrics
+        write_json(model.card, model_files(args.model_dir, args.submodel)[1])
+        print(f"recorded as metrics.{args.record} in the model card")
+    return 0
+
+
 def cmd_bench_dataset(args: argparse.Namespace) -> int:
     from .benchmarks.dataset import run
 
@@ -168,6 +206,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quantize", type=int, help="snap features to 2**bits grid cells")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
+
+    p = sub.add_parser("train", help="learn a submodel's boundary function Gamma")
+    p.add_argument("--submodel", type=int, required=True)
+    p.add_argument("--method", choices=("nn",), default="nn")
+    p.add_argument("--data", required=True, help="dataset folder or packed file")
+    p.add_argument("--out", required=True, help="model folder (smNN.npz + smNN.json)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--margin", type=float, help="collided threshold, m (default: the "
+                   "dataset's)")
+    p.add_argument("--max-epochs", type=int, default=400)
+    p.add_argument("--max-minutes", type=float, default=15.0)
+    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="metrics of a model on a held-out dataset")
+    p.add_argument("--model-dir", required=True, help="model folder (smNN.npz + .json)")
+    p.add_argument("--submodel", type=int, required=True)
+    p.add_argument("--data", required=True, help="dataset folder or packed file")
+    p.add_argument("--margin", type=float, help="truth threshold, m (default: the model's)")
+    p.add_argument("--record", help="store the metrics in the model card under this name")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
     p.add_argument("dataset", help="dataset folder")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from sca_gym import COLLIDED, NEAR, MeshChecker
+from sca_gym import COLLIDED, NEAR, MeshChecker, submodel
 from sca_gym.geometry import load_link_geometry
 from sca_gym.labels import LABEL_COLLIDED, LABEL_FREE, LABEL_NEAR
 from sca_gym.postures import posture
@@ -129,3 +129,29 @@ def test_bad_input(robot, checker):
     with pytest.raises(ValueError, match="unknown submodels"):
         checker.distances(robot.zero(), submodels=["2"])
     assert checker.distances(robot.sample(3, 0), submodels=[1, 8]).shape == (3, 2)
+
+
+def test_batch_kinematics_matches_pinocchio(robot):
+    from sca_gym.batch_kinematics import BatchForwardKinematics
+
+    q = robot.sample(50, np.random.default_rng(7))
+    fk = BatchForwardKinematics(robot, robot.collision_links)
+    ref = np.array([robot.fixed.link_poses(x, robot.collision_links) for x in q])
+    np.testing.assert_allclose(fk.poses(q), ref, atol=1e-12)
+
+
+def test_sphere_screen_gives_the_checkers_answer_where_it_decides(robot, checker):
+    for k in (1, 4, 8):
+        sm = submodel(k)
+        q = np.tile(robot.zero(), (200, 1))
+        rng = np.random.default_rng(k)
+        q[:, sm.features] = robot.lower[sm.features] + rng.random((200, sm.dim)) * (
+            robot.upper - robot.lower)[sm.features]
+        bound, pair = checker.sphere_bounds(q, k)
+        d, pairs = checker.query(q, [k])
+        assert (bound <= d[:, 0] + 1e-12).all()  # a lower bound everywhere
+        far = bound >= checker.cutoff
+        np.testing.assert_allclose(bound[far], d[far, 0], rtol=0, atol=1e-12)
+        names = checker.pairs[k]
+        assert [names[i] for i in pair[far]] == [tuple(p[0]) for p, f in zip(pairs, far)
+                                                  if f]

@@ -101,7 +101,7 @@ def train_network(features: np.ndarray, collided: np.ndarray, config: TrainConfi
             loss = loss_fn(net(xt[idx]), yt[idx])
             loss.backward()
             opt.step()
-            total += float(loss) * len(idx)
+            total += float(loss.detach()) * len(idx)
         net.eval()
         with torch.no_grad():
             out = net(xv)
@@ -129,3 +129,68 @@ def train_network(features: np.ndarray, collided: np.ndarray, config: TrainConfi
             "seconds": time.perf_counter() - t0, "train_samples": len(train),
             "val_samples": n_val, "device": str(device), "history": history}
     return network, info
+
+
+def _dataset_summary(path: str, data) -> dict:
+    m = data.manifest
+    return {"path": path, "content_hash": data.content_hash, "records": len(data),
+            "config": m["config"], "config_key": m["config_key"], "counts": m["counts"],
+            "departure_from_uniform": m.get("departure_from_uniform"),
+            "code_version": m.get("code_version")}
+
+
+def collided_labels(data, margin: float | None) -> tuple[np.ndarray, float]:
+    """Labels ``distance < margin`` (default: the dataset's margin), refusing margins
+    the stored distances cannot decide or that leave a class too small to learn."""
+    margin = data.config.margin if margin is None else float(margin)
+    collided = data.collided(margin)
+    share = float(collided.mean())
+    if not 0.05 <= share <= 0.95:
+        raise ValueError(f"with a {margin} m margin {100 * share:.1f} % of the records are "
+                         f"collided: the classes are too unbalanced to learn; generate a "
+                         f"dataset with --margin {margin}")
+    return collided, margin
+
+
+def train_model(data_path: str, out: str | None = None, method: str = "nn", seed: int = 0,
+                margin: float | None = None, config: TrainConfig | None = None,
+                command: str | None = None, progress: bool = False):
+    """Train the boundary model of the dataset's submodel and (with ``out``) save it.
+
+    Args:
+        data_path: a dataset folder or packed file (:func:`sca_gym.dataset.load_dataset`).
+        out: model folder; ``smNN.npz`` and ``smNN.json`` are written there.
+        method: "nn" (the paper's network).
+        margin: collided threshold in metres (default: the dataset's).
+        command: the command line recorded in the model card.
+    """
+    from ..dataset import load_dataset
+    from ..provenance import code_version
+    from ..robot import ICub
+    from .metrics import confusion
+    from .model import BoundaryModel, make_card
+
+    if method != "nn":
+        raise ValueError(f"unknown method {method!r}; the shipped models use 'nn'")
+    data = load_dataset(data_path)
+    robot = ICub(data.config.robot)
+    if data.manifest["robot"]["hash"] != robot.model_hash:
+        raise ValueError(f"{data_path} was generated from other URDF/mesh files than the "
+                         f"installed {robot.model_name}; regenerate it")
+    collided, margin = collided_labels(data, margin)
+    config = config or TrainConfig(seed=seed)
+    network, info = train_network(data.features, collided, config, progress=progress)
+    card = make_card(robot, data.config.submodel, margin, data.config.near, method, network)
+    history = info.pop("history")
+    card["training"] = {
+        "command": command, "config": config.to_dict(), **info,
+        "train_accuracy": confusion(collided, network.gamma(data.features))["accuracy"],
+        "final_val_loss": history[-1]["val_loss"],
+    }
+    card["dataset"] = _dataset_summary(data_path, data)
+    card["code_version"] = code_version()
+    card["metrics"] = {}
+    model = BoundaryModel(network, card)
+    if out is not None:
+        model.save(out)
+    return model

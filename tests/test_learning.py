@@ -1,0 +1,123 @@
+"""Learning Gamma (paper Section IV-C): the network, metrics, training, model cards."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sca_gym.cli import main
+from sca_gym.dataset import DatasetConfig, generate_dataset
+from sca_gym.learning import (
+    Network,
+    TrainConfig,
+    confusion,
+    evaluate_model,
+    load_model,
+    model_files,
+    train_model,
+)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """A tiny dataset of submodel 4 (left arm vs torso): 900 train, 300 test records."""
+    root = tmp_path_factory.mktemp("data")
+    generate_dataset(DatasetConfig(submodel=4, size=900, chunk_size=300, seed=0),
+                     str(root / "train"), log=lambda m: None)
+    generate_dataset(DatasetConfig(submodel=4, size=300, chunk_size=300, seed=1),
+                     str(root / "test"), log=lambda m: None)
+    return str(root / "train"), str(root / "test")
+
+
+@pytest.fixture(scope="module")
+def model(data, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("models"))
+    m = train_model(data[0], out, config=TrainConfig(seed=0, max_epochs=150, patience=150),
+                    command="test")
+    return m, out
+
+
+def test_confusion_matches_a_hand_computed_matrix():
+    collided = np.array([True, True, False, False, False])
+    gamma = np.array([-1.0, 2.0, 3.0, -0.5, 1.0])  # > 0 means predicted free
+    m = confusion(collided, gamma)
+    # TN: collided called collided (1), FP: collided called free (1),
+    # TP: free called free (2), FN: free called collided (1); shares of 5
+    assert (m["TN"], m["FP"], m["TP"], m["FN"]) == (0.2, 0.2, 0.4, 0.2)
+    assert m["accuracy"] == pytest.approx(0.6)
+    assert m["TNR"] == pytest.approx(0.5) and m["TPR"] == pytest.approx(2 / 3)
+    assert m["false_free_rate"] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="equal-length"):
+        confusion(collided, gamma[:3])
+
+
+def test_gamma_gradient_is_eq5():
+    rng = np.random.default_rng(0)
+    widths = (9, 50, 30, 10, 2)
+    net = Network([rng.normal(size=(o, i)) / np.sqrt(i) for i, o in zip(widths, widths[1:])],
+                  [rng.normal(size=o) for o in widths[1:]])
+    x = rng.random((5, 9))
+    gamma, grad = net.gamma_and_grad(x)
+    np.testing.assert_allclose(gamma, net.logits(x)[:, 1] - net.logits(x)[:, 0])
+    eps = 1e-6
+    numeric = np.stack([(net.gamma(x + eps * e) - net.gamma(x - eps * e)) / (2 * eps)
+                        for e in np.eye(9)], axis=1)
+    np.testing.assert_allclose(grad, numeric, atol=1e-7)
+    assert net.n_parameters == 9 * 50 + 50 + 50 * 30 + 30 + 30 * 10 + 10 + 10 * 2 + 2
+
+
+def test_tiny_network_learns_well_above_chance(model, data):
+    m, _ = model
+    test = evaluate_model(m, data[1])
+    assert test["samples"] == 300
+    assert test["accuracy"] > 0.8, test
+    assert m.card["training"]["train_accuracy"] > 0.8
+    assert m.card["n_parameters"] == 10 * 50 + 50 + 1500 + 30 + 300 + 10 + 22
+
+
+def test_saved_model_reloads_identically_and_is_deterministic(model, data, robot):
+    m, out = model
+    again = load_model(out, 4, robot)
+    x = np.random.default_rng(1).random((50, 10))
+    np.testing.assert_array_equal(again.gamma(x), m.gamma(x))
+    twin = train_model(data[0], config=TrainConfig(seed=0, max_epochs=5, patience=5))
+    twin2 = train_model(data[0], config=TrainConfig(seed=0, max_epochs=5, patience=5))
+    np.testing.assert_array_equal(twin.gamma(x), twin2.gamma(x))
+
+
+@pytest.mark.parametrize("field, value, message", [
+    (("robot", "model"), "iCubGenova04", "trained for the robot model 'iCubGenova04'"),
+    (("robot", "hash"), "0" * 64, "other URDF/mesh files"),
+    (("robot", "joint_order"), "swap", "another joint order"),
+    (("features",), ["torso_roll"], "not those of submodel 4"),
+])
+def test_a_card_for_another_robot_is_refused(model, robot, tmp_path, field, value, message):
+    m, out = model
+    card = json.loads(json.dumps(m.card))
+    target = card
+    for key in field[:-1]:
+        target = target[key]
+    if value == "swap":
+        order = list(target[field[-1]])
+        order[0], order[1] = order[1], order[0]
+        value = order
+    target[field[-1]] = value
+    m.save(str(tmp_path))
+    with open(model_files(str(tmp_path), 4)[1], "w") as fh:
+        json.dump(card, fh)
+    with pytest.raises(ValueError, match=message):
+        load_model(str(tmp_path), 4, robot)
+
+
+def test_cli_train_and_evaluate_record_metrics(data, tmp_path, capsys):
+    out = str(tmp_path / "nn")
+    assert main(["train", "--submodel", "4", "--data", data[0], "--out", out,
+                 "--max-epochs", "3", "--quiet"]) == 0
+    assert main(["evaluate", "--model-dir", out, "--submodel", "4", "--data", data[1],
+                 "--record", "balanced"]) == 0
+    card = json.load(open(model_files(out, 4)[1]))
+    assert card["metrics"]["balanced"]["samples"] == 300
+    assert card["training"]["command"].startswith("sca-gym ")
+    assert card["dataset"]["records"] == 900
+    assert main(["train", "--submodel", "5", "--data", data[0], "--out", out]) == 2
+    assert "holds a dataset of submodel 4" in capsys.readouterr().err
