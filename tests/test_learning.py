@@ -54,7 +54,8 @@ def test_confusion_matches_a_hand_computed_matrix():
 def test_gamma_gradient_is_eq5():
     rng = np.random.default_rng(0)
     widths = (9, 50, 30, 10, 2)
-    net = Network([rng.normal(size=(o, i)) / np.sqrt(i) for i, o in zip(widths, widths[1:])],
+    pairs = list(zip(widths, widths[1:], strict=False))
+    net = Network([rng.normal(size=(o, i)) / np.sqrt(i) for i, o in pairs],
                   [rng.normal(size=o) for o in widths[1:]])
     x = rng.random((5, 9))
     gamma, grad = net.gamma_and_grad(x)

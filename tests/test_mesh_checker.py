@@ -153,5 +153,5 @@ def test_sphere_screen_gives_the_checkers_answer_where_it_decides(robot, checker
         far = bound >= checker.cutoff
         np.testing.assert_allclose(bound[far], d[far, 0], rtol=0, atol=1e-12)
         names = checker.pairs[k]
-        assert [names[i] for i in pair[far]] == [tuple(p[0]) for p, f in zip(pairs, far)
-                                                  if f]
+        assert [names[i] for i in pair[far]] == [tuple(p[0]) for p, f in zip(pairs, far,
+                                                                          strict=True) if f]
