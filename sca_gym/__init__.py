@@ -4,6 +4,7 @@ Reproduces Koptev, Figueroa and Billard, "Real-Time Self-Collision Avoidance in 
 Space for Humanoid Robots" (RA-L 2021) on the iCubGazeboV2_5 model of ``icub-models``.
 """
 
+from .boundary import Boundary
 from .joints import JOINT_GROUPS, JOINT_NAMES
 from .labels import COLLIDED, NEAR
 from .mesh_checker import MeshChecker
@@ -11,6 +12,7 @@ from .robot import ICub
 from .submodels import SUBMODELS, Submodel, submodel
 
 __all__ = [
+    "Boundary",
     "COLLIDED",
     "ICub",
     "JOINT_GROUPS",

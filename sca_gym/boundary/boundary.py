@@ -1,0 +1,170 @@
+"""Whole-body boundary functions: Gamma of all ten submodels and its gradient in q."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..learning.model import BoundaryModel, load_model, model_files
+from ..learning.network import Network
+from ..robot import ICub
+from ..submodels import SUBMODELS, submodel
+from .fused import FusedWeights, feature_map
+from .kernels import NumbaKernel, NumpyKernel, TorchKernel
+
+BACKENDS = ("numpy", "numba", "torch")
+
+
+def models_folder(name: str = "icub_v2_5", margin: str = "1cm") -> str:
+    """Folder of a shipped model set: ``models/<name>/nn-<margin>``, or ``name`` itself
+    when it is a folder."""
+    if os.path.isdir(name):
+        return name
+    import sca_gym.models
+
+    root = os.path.dirname(os.path.abspath(sca_gym.models.__file__))
+    folder = os.path.join(root, name, f"nn-{margin}")
+    if not os.path.isdir(folder):
+        sets = sorted(f"{n}/{m.removeprefix('nn-')}" for n in os.listdir(root)
+                      if os.path.isdir(os.path.join(root, n))
+                      for m in os.listdir(os.path.join(root, n)) if m.startswith("nn-"))
+        raise ValueError(f"no shipped models '{name}' with margin '{margin}'; available: "
+                         f"{', '.join(sets) or 'none'}")
+    return folder
+
+
+class Boundary:
+    """Gamma_k(q) for the ten submodels of the paper (Table I), from learned networks.
+
+    ``Gamma_k > 0``: submodel k free; ``< 0``: collided (closer than the margin the
+    networks were trained with). Postures are radians in ``joint_names`` order, (29,) or
+    (N, 29); results are (10,) / (N, 10) and gradients (10, 29) / (N, 10, 29), with
+    exact zeros for joints a submodel does not use. Mirrored submodels without a
+    network of their own go through their partner's network with the mirror map.
+
+    Args:
+        networks: per submodel number, its network (mirrored ones may be missing).
+        robot: the robot whose joint order and limits define the inputs.
+        backend: "numpy" (default), "numba" (compiled single-posture path; batches use
+            numpy) or "torch" (batches on ``device``; single postures use numpy).
+        device: torch device for the torch backend ("cpu" or "cuda").
+        dtype: np.float64 (default) or np.float32.
+        cards: model cards, kept for reference.
+    """
+
+    def __init__(self, networks: Mapping[int, Network], robot: ICub | None = None,
+                 backend: str = "numpy", device: str = "cpu", dtype=np.float64,
+                 cards: Mapping[int, dict] | None = None) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; use one of {BACKENDS}")
+        self.dtype = np.dtype(dtype)
+        if self.dtype not in (np.float32, np.float64):
+            raise ValueError(f"dtype must be float32 or float64, got {self.dtype}")
+        self.robot = robot or ICub()
+        self.joint_names = self.robot.joint_names
+        self.submodels = tuple(sm.number for sm in SUBMODELS)
+        self.cards = dict(cards or {})
+        entries, self.sources = [], {}
+        for sm in SUBMODELS:
+            own = sm.number in networks
+            if not own and (sm.mirror_of is None or sm.mirror_of not in networks):
+                raise ValueError(f"no network for submodel {sm.number}"
+                                 + (f" nor its mirror partner {sm.mirror_of}"
+                                    if sm.mirror_of else ""))
+            source = sm.number if own else sm.mirror_of
+            perm, flip = (None, None) if own else sm.mirror_map
+            net = networks[source]
+            if net.dim != submodel(source).dim:
+                raise ValueError(f"the network of submodel {source} has {net.dim} inputs, "
+                                 f"expected {submodel(source).dim}")
+            a, c = feature_map(sm.features, self.robot.lower, self.robot.upper,
+                               self.robot.n_joints, perm, flip)
+            entries.append((net, a, c))
+            self.sources[sm.number] = source
+        self.weights = FusedWeights.build(entries).astype(self.dtype)
+        self.backend = backend
+        self._numpy = NumpyKernel(self.weights)
+        self._single = NumbaKernel(self.weights) if backend == "numba" else self._numpy
+        self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
+
+    @classmethod
+    def load(cls, name: str = "icub_v2_5", margin: str = "1cm", robot: ICub | None = None,
+             **kwargs) -> Boundary:
+        """The shipped models ``models/<name>/nn-<margin>`` (or a model folder ``name``),
+        checked against ``robot`` (a card for another robot, mesh set or joint order is
+        refused). Keyword arguments go to :class:`Boundary`."""
+        folder = models_folder(name, margin)
+        robot = robot or ICub()
+        models: dict[int, BoundaryModel] = {}
+        for sm in SUBMODELS:
+            if all(os.path.exists(p) for p in model_files(folder, sm.number)):
+                models[sm.number] = load_model(folder, sm.number, robot)
+        margins = {m.margin for m in models.values()}
+        if len(margins) > 1:
+            raise ValueError(f"{folder} mixes models of different margins {sorted(margins)}")
+        boundary = cls({k: m.network for k, m in models.items()}, robot,
+                       cards={k: m.card for k, m in models.items()}, **kwargs)
+        boundary.folder = folder
+        boundary.margin = margins.pop() if margins else None
+        return boundary
+
+    # -- input ---------------------------------------------------------------------------
+    def _check(self, q):
+        if self._torch is not None and not isinstance(q, np.ndarray) and hasattr(q, "device"):
+            if q.ndim != 2 or q.shape[1] != len(self.joint_names):
+                raise ValueError(f"q must have shape (N, {len(self.joint_names)}), got "
+                                 f"{tuple(q.shape)}")
+            if not bool(self._torch.torch.isfinite(q).all()):
+                raise ValueError("q contains NaN or inf")
+            return q, False
+        arr = np.asarray(q, dtype=self.dtype)
+        n = len(self.joint_names)
+        if arr.shape != (n,) and (arr.ndim != 2 or arr.shape[1] != n):
+            raise ValueError(f"q must have shape ({n},) or (N, {n}) in radians, got "
+                             f"{arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError("q contains NaN or inf")
+        return arr, arr.ndim == 1
+
+    def _eval(self, q, grad: bool):
+        q, single = self._check(q)
+        if single:
+            return self._single.single(q, grad)
+        if self._torch is not None:
+            g, d = self._torch.batch(q, grad)
+            if isinstance(q, np.ndarray):
+                g = g.cpu().numpy()
+                d = d.cpu().numpy() if d is not None else None
+            return g, d
+        return self._numpy.batch(q, grad)
+
+    # -- public API ----------------------------------------------------------------------
+    def gamma(self, q, flag: bool = False):
+        """Gamma per submodel, (10,) or (N, 10). With ``flag=True`` also returns whether
+        each posture is outside the joint limits (the networks then extrapolate)."""
+        g = self._eval(q, False)[0]
+        return (g, self.outside_limits(q)) if flag else g
+
+    def gamma_and_grad(self, q):
+        """``(Gamma, dGamma/dq)``: (10,), (10, 29) or (N, 10), (N, 10, 29); radians."""
+        return self._eval(q, True)
+
+    def min_gamma(self, q):
+        """The smallest Gamma over the submodels, a float or (N,)."""
+        g = self.gamma(q)
+        m = g.min(-1) if isinstance(g, np.ndarray) else g.min(-1).values
+        return float(m) if np.ndim(m) == 0 else m
+
+    def is_free(self, q, margin: float = 0.0):
+        """True where every Gamma exceeds ``margin`` (a bool or (N,))."""
+        g = self.gamma(q)
+        free = (g > margin).all(-1)
+        return bool(free) if np.ndim(free) == 0 else free
+
+    def outside_limits(self, q):
+        """True where a joint is outside its limits, a bool or (N,)."""
+        arr = np.asarray(q.cpu().numpy() if hasattr(q, "cpu") else q, dtype=np.float64)
+        out = ((arr < self.robot.lower) | (arr > self.robot.upper)).any(-1)
+        return bool(out) if out.ndim == 0 else out

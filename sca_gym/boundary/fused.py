@@ -1,0 +1,85 @@
+"""All ten submodel networks as one stacked network acting on q in radians.
+
+Each submodel k evaluates a network on its features ``x_k = A_k q + c_k``: the
+normalisation ``(q_j - lower_j) / (upper_j - lower_j)`` of its joints, composed for a
+mirrored submodel with its mirror map (features permuted, torso roll and yaw
+``x -> 1 - x``). Since that map is affine, it folds into the first layer:
+
+    h1_k = tanh(W1_k (A_k q + c_k) + b1_k) = tanh((W1_k A_k) q + (W1_k c_k + b1_k)),
+
+so the stacked first layer ``(K, H1, 29)`` takes radians directly, and the gradient
+``dGamma_k/dq`` (eq. 5 times ``A_k``) carries the chain rule through normalisation and
+mirroring with nothing left to do; joints a submodel does not use get exact zeros.
+Layers 2-3 are stacked per submodel, ``(K, H2, H1)`` and ``(K, H3, H2)``, and the output
+layer is reduced to ``Gamma = (w_free - w_collided) . h3 + (b_free - b_collided)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..learning.network import COLLIDED_OUTPUT, FREE_OUTPUT, Network
+
+
+def feature_map(features: np.ndarray, lower: np.ndarray, upper: np.ndarray, n_joints: int,
+                perm: np.ndarray | None = None, flip: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, c)`` with network input ``A q + c``: normalised joints ``features`` (indices
+    into q), then ``x_p = where(flip, 1 - x[perm], x[perm])`` when a mirror map is given."""
+    dim = len(features)
+    perm = np.arange(dim) if perm is None else np.asarray(perm)
+    flip = np.zeros(dim, dtype=bool) if flip is None else np.asarray(flip, dtype=bool)
+    a = np.zeros((dim, n_joints))
+    c = np.zeros(dim)
+    for i in range(dim):
+        j = features[perm[i]]
+        span = upper[j] - lower[j]
+        sign = -1.0 if flip[i] else 1.0
+        a[i, j] = sign / span
+        c[i] = (1.0 + lower[j] / span) if flip[i] else -lower[j] / span
+    return a, c
+
+
+@dataclass
+class FusedWeights:
+    """Stacked weights of K networks with equal hidden widths (H1, H2, H3)."""
+
+    w1: np.ndarray  # (K, H1, J)
+    b1: np.ndarray  # (K, H1)
+    w2: np.ndarray  # (K, H2, H1)
+    b2: np.ndarray  # (K, H2)
+    w3: np.ndarray  # (K, H3, H2)
+    b3: np.ndarray  # (K, H3)
+    w: np.ndarray   # (K, H3)
+    b: np.ndarray   # (K,)
+
+    @classmethod
+    def build(cls, entries: list[tuple[Network, np.ndarray, np.ndarray]]) -> FusedWeights:
+        """From ``(network, A, c)`` per submodel, in output order."""
+        shapes = {tuple(w.shape[0] for w in net.weights) for net, _, _ in entries}
+        if len(shapes) != 1 or len(entries[0][0].weights) != 4:
+            raise ValueError(f"fusing needs networks with three hidden layers of equal widths "
+                             f"across submodels; got output widths {sorted(shapes)}")
+        stack = {k: [] for k in ("w1", "b1", "w2", "b2", "w3", "b3", "w", "b")}
+        for net, a, c in entries:
+            (w1, w2, w3, w4), (b1, b2, b3, b4) = net.weights, net.biases
+            stack["w1"].append(w1 @ a)
+            stack["b1"].append(w1 @ c + b1)
+            stack["w2"].append(w2)
+            stack["b2"].append(b2)
+            stack["w3"].append(w3)
+            stack["b3"].append(b3)
+            stack["w"].append(w4[FREE_OUTPUT] - w4[COLLIDED_OUTPUT])
+            stack["b"].append(b4[FREE_OUTPUT] - b4[COLLIDED_OUTPUT])
+        return cls(**{k: np.ascontiguousarray(np.array(v, dtype=np.float64))
+                      for k, v in stack.items()})
+
+    def astype(self, dtype) -> FusedWeights:
+        return FusedWeights(**{k: np.ascontiguousarray(getattr(self, k), dtype=dtype)
+                               for k in self.__dataclass_fields__})
+
+    @property
+    def n_outputs(self) -> int:
+        return self.w1.shape[0]

@@ -1,0 +1,130 @@
+"""Whole-body Gamma (paper eq. 4-5) through the fused evaluators."""
+
+import numpy as np
+import pytest
+
+from sca_gym import SUBMODELS, Boundary, submodel
+from sca_gym.learning import Network
+
+
+def _network(dim: int, rng: np.random.Generator) -> Network:
+    widths = (dim, 50, 30, 10, 2)
+    pairs = list(zip(widths, widths[1:], strict=False))
+    return Network([rng.normal(size=(o, i)) * 1.5 / np.sqrt(i) for i, o in pairs],
+                   [rng.normal(size=o) * 0.5 for o in widths[1:]])
+
+
+@pytest.fixture(scope="module")
+def networks():
+    rng = np.random.default_rng(0)
+    return {sm.number: _network(sm.dim, rng) for sm in SUBMODELS}
+
+
+@pytest.fixture(scope="module")
+def boundary(networks, robot):
+    return Boundary(networks, robot)
+
+
+def _features(robot, k, q):
+    sm = submodel(k)
+    return (q[..., sm.features] - robot.lower[sm.features]) / (
+        robot.upper - robot.lower)[sm.features]
+
+
+def test_gamma_is_each_submodels_network_on_its_features(boundary, networks, robot):
+    q = robot.sample(20, 1)
+    g = boundary.gamma(q)
+    assert g.shape == (20, 10)
+    for k in range(1, 11):
+        np.testing.assert_allclose(g[:, k - 1], networks[k].gamma(_features(robot, k, q)),
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_gradient_is_central_finite_differences(boundary, robot):
+    q = robot.sample(5, 2)
+    _, grad = boundary.gamma_and_grad(q)
+    eps = 1e-6
+    numeric = np.stack([(boundary.gamma(q + eps * e) - boundary.gamma(q - eps * e)) / (2 * eps)
+                        for e in np.eye(29)], axis=-1)
+    scale = np.abs(numeric).max(axis=-1, keepdims=True)
+    assert (np.abs(grad - numeric) / scale).max() < 1e-5
+    for sm in SUBMODELS:  # joints a submodel does not use: exact zeros
+        unused = np.setdiff1d(np.arange(29), sm.features)
+        assert (grad[:, sm.number - 1, unused] == 0).all()
+
+
+def test_single_and_batch_agree(boundary, robot):
+    q = robot.sample(8, 3)
+    g, d = boundary.gamma_and_grad(q)
+    for i in range(8):
+        gi, di = boundary.gamma_and_grad(q[i])
+        assert gi.shape == (10,) and di.shape == (10, 29)
+        np.testing.assert_allclose(gi, g[i], rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(di, d[i], rtol=1e-13, atol=1e-13)
+
+
+def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
+    q = robot.sample(64, 4)
+    ref_g, ref_d = boundary.gamma_and_grad(q)
+    numba = Boundary(networks, robot, backend="numba")
+    for i in range(3):
+        g, d = numba.gamma_and_grad(q[i])
+        np.testing.assert_allclose(g, ref_g[i], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(d, ref_d[i], rtol=1e-12, atol=1e-12)
+    for dtype, tol in ((np.float64, 1e-12), (np.float32, 1e-5)):
+        torch_b = Boundary(networks, robot, backend="torch", dtype=dtype)
+        g, d = torch_b.gamma_and_grad(q)
+        assert g.dtype == dtype
+        np.testing.assert_allclose(g, ref_g, rtol=tol, atol=tol)
+        np.testing.assert_allclose(d, ref_d, rtol=tol, atol=tol * 10)
+        numpy32 = Boundary(networks, robot, dtype=dtype).gamma(q)
+        np.testing.assert_allclose(numpy32, g, rtol=tol, atol=tol)
+    import torch
+
+    tq = torch.as_tensor(q)
+    g, _ = Boundary(networks, robot, backend="torch").gamma_and_grad(tq)
+    assert isinstance(g, torch.Tensor)
+
+
+def test_mirrored_submodels_use_the_partners_network(networks, robot):
+    learned = {k: n for k, n in networks.items() if submodel(k).learned}
+    assert sorted(learned) == [1, 2, 3, 4, 8, 9]
+    mirrored = Boundary(learned, robot)
+    assert mirrored.sources == {1: 1, 2: 2, 3: 3, 4: 4, 5: 3, 6: 2, 7: 4, 8: 8, 9: 9, 10: 9}
+    q = robot.sample(30, 5)
+    g, d = mirrored.gamma_and_grad(q)
+    for k, partner in ((5, 3), (6, 2), (7, 4), (10, 9)):
+        # Gamma_k(q) = Gamma_partner(mirror(q)): the mirror image of the posture
+        np.testing.assert_allclose(g[:, k - 1], mirrored.gamma(robot.mirror(q))[:, partner - 1],
+                                   rtol=1e-12, atol=1e-12)
+        perm, flip = submodel(k).mirror_map
+        x = _features(robot, k, q)[:, perm]
+        x = np.where(flip, 1 - x, x)
+        np.testing.assert_allclose(g[:, k - 1], networks[partner].gamma(x), rtol=1e-12)
+    eps = 1e-6
+    e = np.eye(29)[robot.index("torso_yaw")]
+    numeric = (mirrored.gamma(q + eps * e) - mirrored.gamma(q - eps * e)) / (2 * eps)
+    np.testing.assert_allclose(d[..., robot.index("torso_yaw")], numeric, rtol=1e-5,
+                               atol=1e-7)
+
+
+def test_queries_and_bad_input(boundary, robot):
+    q = robot.sample(10, 6)
+    g = boundary.gamma(q)
+    np.testing.assert_array_equal(boundary.min_gamma(q), g.min(1))
+    np.testing.assert_array_equal(boundary.is_free(q), (g > 0).all(1))
+    np.testing.assert_array_equal(boundary.is_free(q, margin=0.5), (g > 0.5).all(1))
+    assert isinstance(boundary.is_free(q[0]), bool)
+    assert isinstance(boundary.min_gamma(q[0]), float)
+    outside = q[0].copy()
+    outside[0] = robot.upper[0] + 0.3
+    _, flag = boundary.gamma(np.stack([q[1], outside]), flag=True)
+    assert flag.tolist() == [False, True]
+    for bad, msg in ((np.zeros(28), "shape"), (np.zeros((3, 30)), "shape"),
+                     (np.full(29, np.nan), "NaN"), (np.full((2, 29), np.inf), "NaN")):
+        with pytest.raises(ValueError, match=msg):
+            boundary.gamma(bad)
+    with pytest.raises(ValueError, match="no network for submodel 2"):
+        Boundary({1: _network(14, np.random.default_rng(0))}, robot)
+    with pytest.raises(ValueError, match="unknown backend"):
+        Boundary({}, robot, backend="jax")
