@@ -115,11 +115,10 @@ def cmd_train(args: argparse.Namespace) -> int:
                          max_minutes=args.max_minutes, device=args.device)
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
-                        progress=not args.quiet)
+                        progress=not args.quiet, kernel_size=args.kernel_size)
     t = model.card["training"]
-    print(f"submodel {args.submodel}: validation accuracy {t['val_accuracy']:.4f} after "
-          f"{t['epochs']} epochs (best {t['best_epoch']}), {t['seconds']:.0f} s; wrote "
-          f"{args.out}")
+    print(f"submodel {args.submodel} ({args.method}): training accuracy "
+          f"{t['train_accuracy']:.4f}, {t['seconds']:.0f} s; wrote {args.out}")
     return 0
 
 
@@ -140,10 +139,29 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plot_slice(args: argparse.Namespace) -> int:
+    from .plots.slice import plot_slice
+
+    summary = plot_slice(_robot(args), args.submodel, tuple(args.joints), args.out,
+                         base=args.posture, resolution=args.resolution,
+                         mesh_resolution=args.mesh_resolution, models=args.models,
+                         margin=args.margin)
+    print(f"wrote {args.out}: learned and mesh labels agree on "
+          f"{100 * summary['label_agreement']:.1f} % of the grid")
+    return 0
+
+
 def cmd_bench_dataset(args: argparse.Namespace) -> int:
     from .benchmarks.dataset import run
 
     return run(_robot(args), records=args.records, seed=args.seed, out=args.out)
+
+
+def cmd_bench_checkers(args: argparse.Namespace) -> int:
+    from .benchmarks.checkers import run
+
+    return run(_robot(args), postures=args.postures, batch=args.batch, seed=args.seed,
+               models=args.models, margin=args.margin, out=args.out, plot=args.plot)
 
 
 def cmd_bench_mesh(args: argparse.Namespace) -> int:
@@ -209,7 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="learn a submodel's boundary function Gamma")
     p.add_argument("--submodel", type=int, required=True)
-    p.add_argument("--method", choices=("nn",), default="nn")
+    p.add_argument("--method", choices=("nn", "svm", "sparse-svm"), default="nn")
+    p.add_argument("--kernel-size", type=int, default=20000,
+                   help="records the svm / sparse-svm is trained on")
     p.add_argument("--data", required=True, help="dataset folder or packed file")
     p.add_argument("--out", required=True, help="model folder (smNN.npz + smNN.json)")
     p.add_argument("--seed", type=int, default=0)
@@ -234,6 +254,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="output .npz")
     p.set_defaults(func=cmd_pack)
 
+    plot = sub.add_parser("plot", help="figures (PNG)").add_subparsers(dest="plot",
+                                                                       required=True)
+    p = plot.add_parser("slice", help="Gamma over two joints with the true boundary "
+                        "(paper Fig. 2)")
+    p.add_argument("--submodel", type=int, required=True)
+    p.add_argument("--joints", nargs=2, required=True, metavar=("A", "B"))
+    p.add_argument("--posture", default="home", help="posture of the other joints")
+    p.add_argument("--resolution", type=int, default=80)
+    p.add_argument("--mesh-resolution", type=int, default=40)
+    p.add_argument("--models", default="icub_v2_5")
+    p.add_argument("--margin", default="1cm")
+    p.add_argument("--out", default="slice.png")
+    p.set_defaults(func=cmd_plot_slice)
+
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench",
                                                                       required=True)
     p = bench.add_parser("dataset", help="labelled samples per second per core")
@@ -241,6 +275,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="write the results as JSON here")
     p.set_defaults(func=cmd_bench_dataset)
+
+    p = bench.add_parser("checkers", help="learned Gamma vs mesh and PyBullet checking")
+    p.add_argument("--postures", type=int, default=100, help="postures for per-posture times")
+    p.add_argument("--batch", type=int, default=200_000, help="postures per batch call")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--models", default="icub_v2_5", help="shipped model set or folder")
+    p.add_argument("--margin", default="1cm")
+    p.add_argument("--out", help="write the results as JSON here")
+    p.add_argument("--plot", help="write a PNG bar chart here")
+    p.set_defaults(func=cmd_bench_checkers)
 
     p = bench.add_parser("mesh", help="cost of exact mesh labels: brute force vs cascade")
     p.add_argument("--postures", type=int, default=200)

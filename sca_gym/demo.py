@@ -1,4 +1,4 @@
-"""``make demo``: the robot, its submodels and the exact mesh checker at work."""
+"""``make demo``: the shipped boundary functions Gamma against the exact mesh checker."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from .boundary import Boundary
 from .labels import LABEL_COLLIDED, LABEL_NAMES, classify
 from .mesh_checker import MeshChecker
 from .postures import posture
@@ -34,10 +35,28 @@ def run_demo(robot: ICub) -> int:
             exact = "" if dist < checker.cutoff else " (lower bound)"
             print(f"  SM{sm.number:<2} {sm.description():<45} {dist * 100:6.2f} cm"
                   f"{exact:<14} {LABEL_NAMES[label]:<9} {pair[0]} - {pair[1]}")
+    boundary = Boundary.load(robot=robot)
+    print(f"\nlearned Gamma: {boundary.folder} (collided below {boundary.margin * 100:g} cm)")
+    print(f"{'posture':<15}" + "".join(f"{'SM' + str(k):>8}" for k in boundary.submodels))
+    for name in ("zero", "home", "hands_crossed"):
+        q = posture(name, robot)
+        g = boundary.gamma(q)
+        d = checker.distances(q)
+        print(f"{name:<15}" + "".join(f"{v:>8.2f}" for v in g) + "   Gamma")
+        print(f"{'':<15}" + "".join(f"{100 * v:>8.2f}" for v in d) + "   mesh distance [cm]")
     q = robot.sample(50, np.random.default_rng(0))
     t = time.perf_counter()
-    hits = checker.in_collision(q)
-    dt = (time.perf_counter() - t) / len(q) * 1e3
-    print(f"\n50 uniform random postures: {int(hits.sum())} collided, "
-          f"{dt:.1f} ms per whole-body label")
+    truth = checker.labels(q, collided=boundary.margin) == LABEL_COLLIDED
+    dt_mesh = (time.perf_counter() - t) / len(q)
+    boundary.gamma_and_grad(q[0])
+    t = time.perf_counter()
+    for x in q:
+        boundary.gamma_and_grad(x)
+    dt_nn = (time.perf_counter() - t) / len(q)
+    learned = boundary.gamma(q) < 0
+    print(f"\n50 uniform random postures: {int(truth.any(1).sum())} collided (mesh), "
+          f"{int(learned.any(1).sum())} by Gamma; per-submodel labels agree on "
+          f"{100 * np.mean(truth == learned):.1f} %")
+    print(f"whole-body label: mesh cascade {dt_mesh * 1e3:.2f} ms, Gamma + gradient of all "
+          f"ten submodels {dt_nn * 1e6:.1f} us ({dt_mesh / dt_nn:.0f}x faster)")
     return 0

@@ -122,3 +122,20 @@ def test_cli_train_and_evaluate_record_metrics(data, tmp_path, capsys):
     assert card["dataset"]["records"] == 900
     assert main(["train", "--submodel", "5", "--data", data[0], "--out", out]) == 2
     assert "holds a dataset of submodel 4" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("method", ["svm", "sparse-svm"])
+def test_kernel_baselines_train_save_and_follow_eq2(method, data, tmp_path, robot):
+    hyper = {"C": 100.0, "gamma": 1.0}
+    m = train_model(data[0], str(tmp_path), method=method, kernel_size=600, hyper=hyper)
+    assert m.card["method"] == method and m.card["training"]["train_samples"] == 600
+    assert evaluate_model(m, data[1])["accuracy"] > 0.75
+    again = load_model(str(tmp_path), 4, robot)
+    x = np.random.default_rng(2).random((6, 10))
+    np.testing.assert_array_equal(again.gamma(x), m.gamma(x))
+    g, grad = again.network.gamma_and_grad(x)
+    np.testing.assert_allclose(g, m.gamma(x))
+    eps = 1e-6
+    numeric = np.stack([(m.gamma(x + eps * e) - m.gamma(x - eps * e)) / (2 * eps)
+                        for e in np.eye(10)], axis=1)
+    np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-7)

@@ -101,6 +101,10 @@ class Boundary:
         for sm in SUBMODELS:
             if all(os.path.exists(p) for p in model_files(folder, sm.number)):
                 models[sm.number] = load_model(folder, sm.number, robot)
+                if models[sm.number].method != "nn":
+                    raise ValueError(f"{folder}: submodel {sm.number} is a "
+                                     f"{models[sm.number].method} model; Boundary fuses "
+                                     f"networks (method nn) only")
         margins = {m.margin for m in models.values()}
         if len(margins) > 1:
             raise ValueError(f"{folder} mixes models of different margins {sorted(margins)}")

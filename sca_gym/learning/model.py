@@ -19,9 +19,11 @@ import numpy as np
 from ..io import write_json
 from ..robot import ICub
 from ..submodels import submodel
+from .kernel import RBFExpansion
 from .network import Network
 
 FORMAT = "sca-gym-model/1"
+METHODS = {"nn": Network, "svm": RBFExpansion, "sparse-svm": RBFExpansion}
 
 
 def model_files(folder: str, number: int) -> tuple[str, str]:
@@ -32,10 +34,17 @@ def model_files(folder: str, number: int) -> tuple[str, str]:
 
 @dataclass
 class BoundaryModel:
-    """A trained NN boundary function Gamma of one submodel, with its card."""
+    """A trained boundary function Gamma of one submodel, with its card.
 
-    network: Network
+    ``network`` is a :class:`Network` (method "nn") or an :class:`RBFExpansion`
+    ("svm", "sparse-svm"); both map normalised features (N, dim) to Gamma (N,)."""
+
+    network: Network | RBFExpansion
     card: dict = field(default_factory=dict)
+
+    @property
+    def method(self) -> str:
+        return self.card["method"]
 
     @property
     def submodel(self) -> int:
@@ -62,18 +71,24 @@ class BoundaryModel:
 
 
 def make_card(robot: ICub, number: int, margin: float, near: float, method: str,
-              network: Network) -> dict:
+              network: Network | RBFExpansion) -> dict:
     """The identity part of a model card; training and metrics are added later."""
     sm = submodel(number)
+    if method == "nn":
+        architecture = {"widths": list(network.widths), "activation": "tanh",
+                        "gamma": "z_free - z_collided (positive = free)",
+                        "input": "x = (q - lower) / (upper - lower), radians"}
+    else:
+        architecture = {"kind": "RBF expansion sum_i a_i exp(-g |x - c_i|^2) + b",
+                        "centres": len(network.coef), "g": network.gamma_rbf,
+                        "input": "x = (q - lower) / (upper - lower), radians"}
     return {
         "format": FORMAT,
         "method": method,
         "submodel": number,
         "mirror_partners": [s for s in range(1, 11) if submodel(s).mirror_of == number],
         "features": list(sm.joints),
-        "architecture": {"widths": list(network.widths), "activation": "tanh",
-                         "gamma": "z_free - z_collided (positive = free)",
-                         "input": "x = (q - lower) / (upper - lower), radians"},
+        "architecture": architecture,
         "n_parameters": network.n_parameters,
         "thresholds_m": {"collided": margin, "near": near},
         "robot": {"model": robot.model_name, "hash": robot.model_hash,
@@ -115,8 +130,10 @@ def load_model(folder: str, number: int, robot: ICub | None = None) -> BoundaryM
     try:
         with open(card_path) as fh:
             card = json.load(fh)
+        if card.get("method") not in METHODS:
+            raise ValueError(f"unknown method {card.get('method')!r} in the card")
         with np.load(npz, allow_pickle=False) as arrays:
-            network = Network.from_arrays(dict(arrays))
+            network = METHODS[card["method"]].from_arrays(dict(arrays))
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
         raise ValueError(f"cannot read the model of submodel {number} in {folder}: "
                          f"{exc}") from exc

@@ -152,15 +152,37 @@ def collided_labels(data, margin: float | None) -> tuple[np.ndarray, float]:
     return collided, margin
 
 
+def _train_kernel(method: str, x: np.ndarray, collided: np.ndarray, seed: int,
+                  size: int, hyper: dict | None):
+    from .kernel import grid_search_svm, train_budgeted, train_svm
+
+    rng = np.random.default_rng(seed)
+    search = hyper or grid_search_svm(x, collided, seed=seed)
+    sub = rng.permutation(len(x))[:size]
+    fit = train_svm if method == "svm" else train_budgeted
+    kwargs = {} if method == "svm" else {"seed": seed}
+    model, info = fit(x[sub], collided[sub], search["C"], search["gamma"], **kwargs)
+    train_acc = float(np.mean((model.gamma(x[sub]) < 0) == collided[sub]))
+    info.update({"train_accuracy": train_acc, "train_samples": int(len(sub)),
+                 "C": search["C"], "gamma": search["gamma"],
+                 "grid_search": {k: v for k, v in search.items() if k != "grid"},
+                 "method_note": "scikit-learn SVC, RBF kernel" if method == "svm" else
+                 "budgeted RBF expansion (1000 free centres, hinge loss + L2, Adam): our "
+                 "stand-in for CPSP/SVMperf, same functional form"})
+    return model, info
+
+
 def train_model(data_path: str, out: str | None = None, method: str = "nn", seed: int = 0,
                 margin: float | None = None, config: TrainConfig | None = None,
-                command: str | None = None, progress: bool = False):
+                command: str | None = None, progress: bool = False,
+                kernel_size: int = 20000, hyper: dict | None = None):
     """Train the boundary model of the dataset's submodel and (with ``out``) save it.
 
     Args:
         data_path: a dataset folder or packed file (:func:`sca_gym.dataset.load_dataset`).
         out: model folder; ``smNN.npz`` and ``smNN.json`` are written there.
-        method: "nn" (the paper's network).
+        method: "nn" (the paper's network), "svm" or "sparse-svm" (kernel baselines,
+            trained on ``kernel_size`` records; C and g from ``hyper`` or a grid search).
         margin: collided threshold in metres (default: the dataset's).
         command: the command line recorded in the model card.
     """
@@ -170,23 +192,26 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
     from .metrics import confusion
     from .model import BoundaryModel, make_card
 
-    if method != "nn":
-        raise ValueError(f"unknown method {method!r}; the shipped models use 'nn'")
+    if method not in ("nn", "svm", "sparse-svm"):
+        raise ValueError(f"unknown method {method!r}; use nn, svm or sparse-svm")
     data = load_dataset(data_path)
     robot = ICub(data.config.robot)
     if data.manifest["robot"]["hash"] != robot.model_hash:
         raise ValueError(f"{data_path} was generated from other URDF/mesh files than the "
                          f"installed {robot.model_name}; regenerate it")
     collided, margin = collided_labels(data, margin)
-    config = config or TrainConfig(seed=seed)
-    network, info = train_network(data.features, collided, config, progress=progress)
+    if method == "nn":
+        config = config or TrainConfig(seed=seed)
+        network, info = train_network(data.features, collided, config, progress=progress)
+        history = info.pop("history")
+        info.update({"config": config.to_dict(), "final_val_loss": history[-1]["val_loss"],
+                     "train_accuracy": confusion(collided, network.gamma(data.features))[
+                         "accuracy"]})
+    else:
+        network, info = _train_kernel(method, data.features, collided, seed, kernel_size,
+                                      hyper)
     card = make_card(robot, data.config.submodel, margin, data.config.near, method, network)
-    history = info.pop("history")
-    card["training"] = {
-        "command": command, "config": config.to_dict(), **info,
-        "train_accuracy": confusion(collided, network.gamma(data.features))["accuracy"],
-        "final_val_loss": history[-1]["val_loss"],
-    }
+    card["training"] = {"command": command, **info}
     card["dataset"] = _dataset_summary(data_path, data)
     card["code_version"] = code_version()
     card["metrics"] = {}

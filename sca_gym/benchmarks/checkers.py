@@ -1,0 +1,172 @@
+"""``sca-gym bench checkers``: learned Gamma against mesh and PyBullet checking.
+
+On the same uniform random whole-body postures, in one process, it times
+
+* learned Gamma (+ gradient) of all ten submodels: numpy single posture, numba single
+  posture, numpy batch, torch batch on CPU, torch batch on CUDA when present;
+* :class:`MeshChecker` exact (every pair's mesh distance) and cascade (exact labels);
+* PyBullet ``getClosestPoints`` over the same link pairs (:class:`BulletChecker`);
+
+and scores each one's collided/free labels per submodel against the exact checker
+(collided: distance below the models' margin; learned: Gamma < 0). Results: a table,
+JSON and a PNG bar chart of per-posture time with ratios to the exact checker.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from ..boundary import Boundary
+from ..bullet_checker import BulletChecker
+from ..io import write_json
+from ..mesh_checker import MeshChecker
+from ..robot import ICub
+
+
+def _per_posture(fn, q: np.ndarray, desc: str) -> tuple[np.ndarray, np.ndarray]:
+    out, times = [], []
+    for x in tqdm(q, desc=desc, unit="posture", leave=False):
+        t = time.perf_counter()
+        out.append(fn(x))
+        times.append(time.perf_counter() - t)
+    return np.array(out), np.array(times)
+
+
+def _repeat_single(fn, q: np.ndarray, repeats: int = 20) -> np.ndarray:
+    """Per-call times of fn over the postures, repeated (sub-millisecond calls)."""
+    fn(q[0])
+    times = []
+    for _ in range(repeats):
+        for x in q:
+            t = time.perf_counter()
+            fn(x)
+            times.append(time.perf_counter() - t)
+    return np.array(times)
+
+
+def _throughput(fn, q, repeats: int = 3) -> float:
+    """Postures per second of a batch call (best of ``repeats``)."""
+    fn(q[:1000])
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn(q)
+        best = min(best, time.perf_counter() - t)
+    return len(q) / best
+
+
+def _score(collided_true: np.ndarray, collided_pred: np.ndarray) -> dict:
+    wrong_free = collided_true & ~collided_pred
+    return {"label_accuracy": float(np.mean(collided_true == collided_pred)),
+            "false_free_rate": float(wrong_free.sum() / max(collided_true.sum(), 1)),
+            "whole_body_accuracy": float(np.mean(collided_true.any(1) == collided_pred.any(1)))}
+
+
+def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
+        models: str = "icub_v2_5", margin: str = "1cm", out: str | None = None,
+        plot: str | None = None) -> int:
+    import torch
+
+    rng = np.random.default_rng(seed)
+    q = robot.sample(postures, rng)
+    qb = robot.sample(batch, rng)
+    boundary = Boundary.load(models, margin, robot)
+    threshold = boundary.margin
+    rows: dict[str, dict] = {}
+
+    exact = MeshChecker(robot, cascade=False)
+    d_exact, t = _per_posture(exact.distances, q, "mesh exact")
+    truth = d_exact < threshold
+    rows["mesh exact"] = {"per_posture_s": float(np.median(t)), **_score(truth, truth)}
+    cascade = MeshChecker(robot)
+    lab, t = _per_posture(lambda x: cascade.labels(x, collided=threshold,
+                                                   near=max(threshold, cascade.cutoff)),
+                          q, "mesh cascade")
+    rows["mesh cascade"] = {"per_posture_s": float(np.median(t)), **_score(truth, lab == 0)}
+    bullet = BulletChecker(robot)
+    d, t = _per_posture(bullet.distances, q, "pybullet")
+    rows["pybullet getClosestPoints"] = {"per_posture_s": float(np.median(t)),
+                                        **_score(truth, d < threshold)}
+    bullet.close()
+
+    learned = boundary.gamma(q) < 0
+    score = _score(truth, learned)
+    t = _repeat_single(boundary.gamma_and_grad, q)
+    rows["learned numpy single (Gamma+grad)"] = {"per_posture_s": float(np.median(t)), **score}
+    numba = Boundary.load(models, margin, robot, backend="numba")
+    t = _repeat_single(numba.gamma_and_grad, q)
+    rows["learned numba single (Gamma+grad)"] = {"per_posture_s": float(np.median(t)), **score}
+    for name, b, data in (("numpy batch", boundary, qb),
+                          ("torch batch cpu", Boundary.load(models, margin, robot,
+                                                            backend="torch",
+                                                            dtype=np.float32), qb)):
+        g = _throughput(b.gamma, data)
+        gg = _throughput(b.gamma_and_grad, data)
+        rows[f"learned {name}"] = {"per_posture_s": 1 / g, "postures_per_s": g,
+                                   "postures_per_s_with_grad": gg, **score}
+    if torch.cuda.is_available():
+        b = Boundary.load(models, margin, robot, backend="torch", device="cuda",
+                          dtype=np.float32)
+        data = torch.as_tensor(qb, device="cuda", dtype=torch.float32)
+
+        def sync(fn):
+            def call(x):
+                r = fn(x)
+                torch.cuda.synchronize()
+                return r
+            return call
+
+        g = _throughput(sync(b.gamma), data)
+        gg = _throughput(sync(b.gamma_and_grad), data)
+        rows["learned torch batch cuda"] = {"per_posture_s": 1 / g, "postures_per_s": g,
+                                            "postures_per_s_with_grad": gg, **score}
+
+    base = rows["mesh exact"]["per_posture_s"]
+    for r in rows.values():
+        r["speedup_vs_exact"] = base / r["per_posture_s"]
+    print(f"{postures} uniform whole-body postures (seed {seed}); batches of {batch}; "
+          f"collided = distance < {threshold} m; {platform.processor() or platform.machine()}")
+    print(f"{'checker':<38}{'per posture':>13}{'vs exact':>10}{'label acc':>11}"
+          f"{'false free':>12}{'batch /s':>12}{'+grad /s':>12}")
+    for name, r in rows.items():
+        t = r["per_posture_s"]
+        shown = f"{t * 1e6:.2f} us" if t < 1e-3 else f"{t * 1e3:.2f} ms"
+        print(f"{name:<38}{shown:>13}{r['speedup_vs_exact']:>9.0f}x"
+              f"{r['label_accuracy']:>11.4f}{r['false_free_rate']:>12.4f}"
+              f"{r.get('postures_per_s', float('nan')):>12.3g}"
+              f"{r.get('postures_per_s_with_grad', float('nan')):>12.3g}")
+    report = {"postures": postures, "batch": batch, "seed": seed, "margin_m": threshold,
+              "models": boundary.folder, "collided_share": float(truth.mean()),
+              "checkers": rows}
+    if out:
+        write_json(report, out)
+    if plot:
+        _plot(rows, plot)
+    return 0
+
+
+def _plot(rows: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(rows)
+    times = [rows[n]["per_posture_s"] for n in names]
+    fig, ax = plt.subplots(figsize=(9, 0.5 * len(names) + 1.5))
+    colors = ["tab:gray" if n.startswith(("mesh", "pybullet")) else "tab:blue" for n in names]
+    ax.barh(names, times, color=colors)
+    ax.set_xscale("log")
+    ax.invert_yaxis()
+    ax.set_xlabel("time per whole-body posture [s] (batch: 1 / throughput)")
+    for i, n in enumerate(names):
+        ax.text(times[i], i, f"  {rows[n]['speedup_vs_exact']:.0f}x, acc "
+                f"{rows[n]['label_accuracy']:.3f}", va="center", fontsize=8)
+    ax.set_title("Self-collision checkers: time and label accuracy vs exact mesh distance")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
