@@ -151,6 +151,20 @@ def cmd_plot_slice(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from .learning import TrainConfig
+    from .learning.report import run_report
+
+    run_report(args.data_root, args.out, methods=tuple(args.methods),
+               repetitions=args.repetitions, test_size=args.test_size,
+               kernel_size=args.kernel_size,
+               submodels=tuple(args.submodels) if args.submodels else None,
+               margin=args.margin, config=TrainConfig(max_epochs=args.max_epochs))
+    print(open(os.path.join(args.out, "tables.md")).read())
+    print(f"wrote {args.out}/report.json and {args.out}/tables.md")
+    return 0
+
+
 def cmd_bench_dataset(args: argparse.Namespace) -> int:
     from .benchmarks.dataset import run
 
@@ -248,6 +262,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--margin", type=float, help="truth threshold, m (default: the model's)")
     p.add_argument("--record", help="store the metrics in the model card under this name")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("report", help="the paper's protocol: Tables II and IV-VI")
+    p.add_argument("--data-root", default="data/train", help="folder of smNN datasets")
+    p.add_argument("--out", default="results", help="folder for report.json, tables.md")
+    p.add_argument("--methods", nargs="+", default=["nn", "svm", "sparse-svm"],
+                   choices=("nn", "svm", "sparse-svm"))
+    p.add_argument("--repetitions", type=int, default=5)
+    p.add_argument("--test-size", type=int, default=30000)
+    p.add_argument("--kernel-size", type=int, default=20000,
+                   help="training rows of the kernel methods")
+    p.add_argument("--submodels", type=int, nargs="+")
+    p.add_argument("--margin", type=float)
+    p.add_argument("--max-epochs", type=int, default=400)
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
     p.add_argument("dataset", help="dataset folder")

@@ -139,3 +139,21 @@ def test_kernel_baselines_train_save_and_follow_eq2(method, data, tmp_path, robo
     numeric = np.stack([(m.gamma(x + eps * e) - m.gamma(x - eps * e)) / (2 * eps)
                         for e in np.eye(10)], axis=1)
     np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-7)
+
+
+def test_report_runs_the_protocol_and_writes_tables(tmp_path):
+    root = tmp_path / "data"
+    generate_dataset(DatasetConfig(submodel=9, size=500, chunk_size=250),
+                     str(root / "sm09"), log=lambda m: None)
+    out = str(tmp_path / "results")
+    assert main(["report", "--data-root", str(root), "--out", out, "--methods", "nn", "svm",
+                 "--repetitions", "2", "--test-size", "150", "--kernel-size", "200",
+                 "--submodels", "9", "--max-epochs", "5"]) == 0
+    report = json.load(open(f"{out}/report.json"))
+    nn = report["submodels"]["9"]["nn"]
+    assert len(nn["runs"]) == 2 and nn["runs"][0]["samples"] == 150
+    svm = report["submodels"]["9"]["svm"]
+    assert svm["mean"]["train_samples"] == 200
+    tables = open(f"{out}/tables.md").read()
+    assert "Table VI" in tables and "Table IV" in tables and "| 9 | 9 |" in tables
+    assert "/ 0.998" in tables  # the paper's test accuracy for submodels 9 and 10

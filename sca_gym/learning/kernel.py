@@ -87,6 +87,7 @@ def grid_search_svm(x: np.ndarray, collided: np.ndarray, seed: int = 0, fit_size
     "grid"}``."""
     rng = np.random.default_rng(seed)
     idx = rng.permutation(len(x))
+    fit_size = min(fit_size, len(x) // 2)
     fit, val = idx[:fit_size], idx[fit_size:fit_size + val_size]
     tried = []
 

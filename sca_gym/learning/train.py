@@ -47,8 +47,9 @@ def _device(name: str):
     return torch.device(name)
 
 
-def train_network(features: np.ndarray, collided: np.ndarray, config: TrainConfig = TrainConfig(),
-                  progress: bool = False) -> tuple[Network, dict]:
+def train_network(features: np.ndarray, collided: np.ndarray,
+                  config: TrainConfig | None = None, progress: bool = False
+                  ) -> tuple[Network, dict]:
     """Train on features (N, dim) in [0, 1] and labels ``collided`` (N,) bool.
 
     Returns the network of the best validation epoch and a history dict (epochs,
@@ -56,6 +57,7 @@ def train_network(features: np.ndarray, collided: np.ndarray, config: TrainConfi
     import torch
     from torch import nn
 
+    config = config or TrainConfig()
     x = np.asarray(features, dtype=np.float32)
     y = np.asarray(collided, dtype=bool)
     if x.ndim != 2 or len(x) != len(y):

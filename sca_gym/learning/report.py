@@ -1,0 +1,153 @@
+"""``sca-gym report``: the paper's protocol and Tables II, IV, V and VI for our iCub.
+
+For each submodel and method, ``repetitions`` times (paper: 5), the submodel's dataset
+is reshuffled with the repetition's seed and split into a test part and a training
+part; the model is trained on the training part (the kernel methods on a subset of it,
+whose size is reported) and scored on the test part. Reported: mean and standard
+deviation of accuracy, TPR, TNR, TN, TP, FN, FP (negative = collided), parameters,
+training time and evaluation time, beside the paper's figures.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from ..dataset import load_dataset
+from ..io import write_json, write_text
+from ..submodels import SUBMODELS
+from . import paper
+from .kernel import grid_search_svm, train_budgeted, train_svm
+from .metrics import confusion
+from .train import TrainConfig, train_network
+
+METHODS = ("nn", "svm", "sparse-svm")
+_TABLES = {"nn": ("VI", paper.TABLE_VI), "svm": ("IV", paper.TABLE_IV),
+           "sparse-svm": ("V", paper.TABLE_V)}
+
+
+def _eval_time(fn, x: np.ndarray) -> float:
+    """Median seconds to evaluate one posture."""
+    times = []
+    for row in x[:200]:
+        t = time.perf_counter()
+        fn(row[None])
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dict | None,
+         config: TrainConfig):
+    t = time.perf_counter()
+    if method == "nn":
+        model, _ = train_network(x[train], y[train], TrainConfig(**{**config.to_dict(),
+                                                                     "seed": seed}))
+        fit_rows = train
+    else:
+        fit_rows = train[:kernel_size]
+        fit = train_svm if method == "svm" else train_budgeted
+        kwargs = {} if method == "svm" else {"seed": seed}
+        model, _ = fit(x[fit_rows], y[fit_rows], hyper["C"], hyper["gamma"], **kwargs)
+    seconds = time.perf_counter() - t
+    m = confusion(y[test], model.gamma(x[test]))
+    m["train_accuracy"] = confusion(y[fit_rows], model.gamma(x[fit_rows]))["accuracy"]
+    m.update({"train_seconds": seconds, "train_samples": int(len(fit_rows)),
+              "n_parameters": model.n_parameters,
+              "eval_ms_per_posture": 1e3 * _eval_time(model.gamma, x[test])})
+    if method != "nn":
+        m["n_sv"] = int(len(model.coef))
+    return m
+
+
+def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
+               repetitions: int = 5, test_size: int = 30000, kernel_size: int = 20000,
+               submodels: tuple[int, ...] | None = None, margin: float | None = None,
+               config: TrainConfig | None = None) -> dict:
+    """Run the protocol on ``data_root/smNN`` datasets; write ``report.json`` and
+    ``tables.md`` to ``out_dir``; return the results."""
+    config = config or TrainConfig()
+    unknown = set(methods) - set(METHODS)
+    if unknown:
+        raise ValueError(f"unknown methods {sorted(unknown)}; use {METHODS}")
+    numbers = submodels or tuple(sm.number for sm in SUBMODELS)
+    results: dict = {"repetitions": repetitions, "test_size": test_size,
+                     "kernel_size": kernel_size, "submodels": {}}
+    os.makedirs(out_dir, exist_ok=True)
+    for k in numbers:
+        data = load_dataset(os.path.join(data_root, f"sm{k:02d}"))
+        y = data.collided(margin)
+        x = data.features
+        if len(x) <= test_size:
+            raise ValueError(f"submodel {k}: {len(x)} records, not more than the test size "
+                             f"{test_size}")
+        entry = results["submodels"][str(k)] = {"records": len(x), "dim": x.shape[1]}
+        for method in methods:
+            hyper = None
+            if method != "nn":
+                hyper = entry.get("svm_hyper") or grid_search_svm(x, y, seed=0)
+                entry["svm_hyper"] = {kk: v for kk, v in hyper.items() if kk != "grid"}
+            reps = []
+            for r in tqdm(range(repetitions), desc=f"SM{k} {method}", leave=False):
+                perm = np.random.default_rng(r).permutation(len(x))
+                reps.append(_one(method, x, y, perm[test_size:], perm[:test_size], r,
+                                 kernel_size, hyper, config))
+            keys = [kk for kk in reps[0] if isinstance(reps[0][kk], int | float)]
+            entry[method] = {"mean": {kk: float(np.mean([m[kk] for m in reps])) for kk in keys},
+                             "std": {kk: float(np.std([m[kk] for m in reps])) for kk in keys},
+                             "runs": reps}
+        write_json(results, os.path.join(out_dir, "report.json"))  # after every submodel
+    write_text(tables_markdown(results, methods), os.path.join(out_dir, "tables.md"))
+    return results
+
+
+def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
+    """Tables IV-VI (per method) and II (summary), ours beside the paper's."""
+    lines = []
+    for method in methods:
+        number, table = _TABLES[method]
+        lines += [f"### Table {number} ({method}): ours (mean ± std over "
+                  f"{results['repetitions']} splits) / paper", "",
+                  "| SM | dim | train rows | params | train s | train acc | test acc | TPR "
+                  "| TNR | TN | TP | FN | FP |", "|" + "---|" * 13]
+        for k, entry in results["submodels"].items():
+            if method not in entry:
+                continue
+            mu, sd = entry[method]["mean"], entry[method]["std"]
+            row = paper.paper_row(table, int(k))
+            ref = dict(zip(paper.COLUMNS, row[-7:], strict=True)) if row else {}
+            ref_train = row[-8] if row else None
+
+            def cell(key, r=None, mu=mu, sd=sd):
+                s = f"{mu[key]:.3f} ± {sd[key]:.3f}"
+                return s + (f" / {r:.3f}" if r is not None else "")
+
+            lines.append(f"| {k} | {entry['dim']} | {mu['train_samples']:.0f} | "
+                         f"{mu['n_parameters']:.0f} | {mu['train_seconds']:.0f} | "
+                         f"{cell('train_accuracy', ref_train)} | "
+                         + " | ".join(cell(c, ref.get(c)) for c in paper.COLUMNS) + " |")
+        lines.append("")
+    lines += ["### Table II: sums / averages over the ten submodels (ours / paper)", "",
+              "| | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    col = {"nn": 2, "svm": 0, "sparse-svm": 1}
+    agg = {}
+    for method in methods:
+        rows = [e[method]["mean"] for e in results["submodels"].values() if method in e]
+        agg[method] = {
+            "model size (doubles)": sum(r["n_parameters"] for r in rows),
+            "total training time (s)": sum(r["train_seconds"] for r in rows),
+            "avg accuracy": np.mean([r["accuracy"] for r in rows]),
+            "avg TPR": np.mean([r["TPR"] for r in rows]),
+            "avg TNR": np.mean([r["TNR"] for r in rows]),
+            "evaluation time (ms)": sum(r["eval_ms_per_posture"] for r in rows),
+        }
+    for key, ref in paper.TABLE_II.items():
+        cells = []
+        for method in methods:
+            v = agg[method][key]
+            cells.append((f"{v:.3f}" if isinstance(v, float) and v < 10 else f"{v:.0f}")
+                         + f" / {ref[col[method]]}")
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
