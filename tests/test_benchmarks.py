@@ -1,0 +1,62 @@
+"""Benchmarks and figures run end to end (tiny sizes; speed is measured by the CLI)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sca_gym import SUBMODELS
+from sca_gym.cli import main
+from sca_gym.learning import BoundaryModel, Network
+from sca_gym.learning.model import make_card
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory, robot):
+    """Ten random networks with valid cards: a stand-in model set."""
+    folder = str(tmp_path_factory.mktemp("models"))
+    rng = np.random.default_rng(0)
+    for sm in SUBMODELS:
+        widths = (sm.dim, 50, 30, 10, 2)
+        pairs = list(zip(widths, widths[1:], strict=False))
+        net = Network([rng.normal(size=(o, i)) / np.sqrt(i) for i, o in pairs],
+                      [rng.normal(size=o) for o in widths[1:]])
+        BoundaryModel(net, make_card(robot, sm.number, 0.01, 0.05, "nn", net)).save(folder)
+    return folder
+
+
+def test_bench_checkers_writes_table_json_and_png(model_dir, tmp_path, capsys):
+    out, png = str(tmp_path / "c.json"), str(tmp_path / "c.png")
+    assert main(["bench", "checkers", "--postures", "3", "--batch", "3000", "--models",
+                 model_dir, "--out", out, "--plot", png]) == 0
+    report = json.load(open(out))
+    rows = report["checkers"]
+    for name in ("mesh exact", "mesh cascade", "pybullet getClosestPoints",
+                 "learned numpy single (Gamma+grad)", "learned numba single (Gamma+grad)",
+                 "learned numpy batch", "learned torch batch cpu"):
+        assert rows[name]["per_posture_s"] > 0, name
+    assert rows["mesh exact"]["label_accuracy"] == 1.0
+    assert rows["mesh cascade"]["label_accuracy"] == 1.0  # cascade labels are exact
+    assert rows["learned numpy batch"]["postures_per_s"] > 0
+    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert "speed" not in capsys.readouterr().err
+
+
+def test_plot_slice_draws_gamma_and_the_true_boundary(model_dir, tmp_path, capsys):
+    png = str(tmp_path / "s.png")
+    assert main(["plot", "slice", "--submodel", "4", "--joints", "l_shoulder_pitch",
+                 "l_shoulder_roll", "--resolution", "12", "--mesh-resolution", "4",
+                 "--models", model_dir, "--out", png]) == 0
+    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert "agree on" in capsys.readouterr().out
+    assert main(["plot", "slice", "--submodel", "4", "--joints", "r_elbow", "l_elbow",
+                 "--models", model_dir, "--out", png]) == 2
+    assert "not in it: ['r_elbow']" in capsys.readouterr().err
+
+
+def test_bench_dataset_measures_every_submodel(tmp_path, capsys):
+    out = str(tmp_path / "d.json")
+    assert main(["bench", "dataset", "--records", "40", "--out", out]) == 0
+    report = json.load(open(out))
+    assert sorted(map(int, report["per_submodel"])) == list(range(1, 11))
+    assert all(r["balanced"]["records"] == 40 for r in report["per_submodel"].values())
