@@ -31,6 +31,7 @@ class TrainConfig:
     max_epochs: int = 400
     patience: int = 40
     max_minutes: float = 15.0
+    schedule: str = "plateau"  #: "plateau" (halve on stalls) or "cosine" (to 0 at max_epochs)
     device: str = "auto"  #: "auto" (CUDA when present), "cpu" or "cuda"
 
     def to_dict(self) -> dict:
@@ -82,7 +83,12 @@ def train_network(features: np.ndarray, collided: np.ndarray,
             layers.append(nn.Tanh())
     net = nn.Sequential(*layers).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
-    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=8)
+    if config.schedule == "cosine":
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.max_epochs)
+    elif config.schedule == "plateau":
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=8)
+    else:
+        raise ValueError(f"unknown schedule {config.schedule!r}; use plateau or cosine")
     loss_fn = nn.CrossEntropyLoss()
     gen = torch.Generator().manual_seed(config.seed)
 
@@ -109,7 +115,10 @@ def train_network(features: np.ndarray, collided: np.ndarray,
             out = net(xv)
             val_loss = float(loss_fn(out, yv))
             val_acc = float((out.argmax(1) == yv).float().mean())
-        sched.step(val_loss)
+        if config.schedule == "plateau":
+            sched.step(val_loss)
+        else:
+            sched.step()
         history.append({"epoch": epoch, "train_loss": total / len(xt), "val_loss": val_loss,
                         "val_accuracy": val_acc})
         if val_acc > best_acc:
