@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install clean
+.PHONY: demo test lint install clean datasets models
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,33 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest tests
+
+# The shipped models from scratch (hours on 2 cores; every step resumes where it
+# stopped): per submodel a 300k training set and the held-out test sets, then the
+# 1 cm and 3 cm networks, the packed test sets and the metrics in the model cards.
+SUBMODELS := 1 2 3 4 5 6 7 8 9 10
+CLI := $(VENV)/bin/sca-gym
+MODELS := models/icub_v2_5
+
+datasets: $(STAMP)
+	for k in $(SUBMODELS); do s=$$(printf %02d $$k); \
+	  $(CLI) dataset --submodel $$k --size 300000 --seed 0 --out data/train/sm$$s --quiet && \
+	  $(CLI) dataset --submodel $$k --size 20000 --uniform --quantize 8 --seed 2000 \
+	    --out data/test/sm$$s-uniform --quiet && \
+	  $(CLI) dataset --submodel $$k --size 50000 --quantize 8 --seed 1000 \
+	    --out data/test/sm$$s-balanced --quiet || exit 1; done
+
+models: datasets
+	mkdir -p $(MODELS)/testsets
+	for k in $(SUBMODELS); do s=$$(printf %02d $$k); \
+	  for m in 1 3; do \
+	    $(CLI) train --submodel $$k --data data/train/sm$$s --margin 0.0$$m \
+	      --out $(MODELS)/nn-$${m}cm --quiet || exit 1; done; \
+	  for kind in balanced uniform; do \
+	    $(CLI) pack data/test/sm$$s-$$kind $(MODELS)/testsets/sm$$s-$$kind.npz || exit 1; \
+	    for m in 1 3; do $(CLI) evaluate --model-dir $(MODELS)/nn-$${m}cm --submodel $$k \
+	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $$kind || exit 1; done; done; \
+	done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -70,18 +70,28 @@ class NumpyKernel:
 
 
 class NumbaKernel:
-    """One posture at a time, compiled with numba (optional dependency)."""
+    """One posture at a time, compiled with numba. The first layer only touches each
+    submodel's own joints (at most 16 of 29), gathered through an index table."""
 
     def __init__(self, weights: FusedWeights) -> None:
         self.fw = weights
         self._fn = _numba_single()
-        self._gamma = np.empty(weights.n_outputs, dtype=weights.w.dtype)
-        self._grad = np.empty(weights.w1.shape[::2], dtype=weights.w.dtype)
+        k, h1, j = weights.w1.shape
+        used = [np.flatnonzero(np.any(weights.w1[i] != 0, axis=0)) for i in range(k)]
+        width = max(len(u) for u in used)
+        self.n_used = np.array([len(u) for u in used], dtype=np.int64)
+        self.used = np.zeros((k, width), dtype=np.int64)
+        self.w1 = np.zeros((k, h1, width), dtype=weights.w1.dtype)
+        for i, u in enumerate(used):
+            self.used[i, :len(u)] = u
+            self.w1[i, :, :len(u)] = weights.w1[i][:, u]
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         fw = self.fw
-        gamma, out = np.empty_like(self._gamma), np.empty_like(self._grad)
-        self._fn(q, fw.w1, fw.b1, fw.w2, fw.b2, fw.w3, fw.b3, fw.w, fw.b, gamma, out, grad)
+        gamma = np.empty(fw.n_outputs, dtype=fw.w.dtype)
+        out = np.zeros(fw.w1.shape[::2], dtype=fw.w.dtype)
+        self._fn(q, self.w1, self.used, self.n_used, fw.b1, fw.w2, fw.b2, fw.w3, fw.b3,
+                 fw.w, fw.b, gamma, out, grad)
         return gamma, (out if grad else None)
 
 
@@ -98,19 +108,25 @@ def _numba_single():
         raise ValueError("backend 'numba' needs numba: pip install numba") from exc
 
     @numba.njit(cache=True, nogil=True)
-    def single(q, w1, b1, w2, b2, w3, b3, w, b, gamma, out, grad):  # pragma: no cover
-        k_n, n1, nj = w1.shape
+    def single(q, w1, used, n_used, b1, w2, b2, w3, b3, w, b, gamma, out,
+               grad):  # pragma: no cover
+        k_n, n1, width = w1.shape
         n2, n3 = w2.shape[1], w3.shape[1]
-        h1 = np.empty(n1, dtype=q.dtype)
-        h2 = np.empty(n2, dtype=q.dtype)
-        h3 = np.empty(n3, dtype=q.dtype)
-        g2 = np.empty(n2, dtype=q.dtype)
-        g1 = np.empty(n1, dtype=q.dtype)
+        x = np.empty(width, dtype=w1.dtype)
+        h1 = np.empty(n1, dtype=w1.dtype)
+        h2 = np.empty(n2, dtype=w1.dtype)
+        h3 = np.empty(n3, dtype=w1.dtype)
+        g2 = np.empty(n2, dtype=w1.dtype)
+        g1 = np.empty(n1, dtype=w1.dtype)
+        gx = np.empty(width, dtype=w1.dtype)
         for k in range(k_n):
+            m = n_used[k]
+            for t in range(m):
+                x[t] = q[used[k, t]]
             for i in range(n1):
                 s = b1[k, i]
-                for j in range(nj):
-                    s += w1[k, i, j] * q[j]
+                for t in range(m):
+                    s += w1[k, i, t] * x[t]
                 h1[i] = np.tanh(s)
             for i in range(n2):
                 s = b2[k, i]
@@ -127,24 +143,23 @@ def _numba_single():
             gamma[k] = acc
             if not grad:
                 continue
-            for j in range(n2):
-                g2[j] = 0.0
+            g2[:] = 0.0
             for i in range(n3):
                 g3 = w[k, i] * (1.0 - h3[i] * h3[i])
                 for j in range(n2):
                     g2[j] += g3 * w3[k, i, j]
-            for j in range(n1):
-                g1[j] = 0.0
+            g1[:] = 0.0
             for i in range(n2):
                 gi = g2[i] * (1.0 - h2[i] * h2[i])
                 for j in range(n1):
                     g1[j] += gi * w2[k, i, j]
-            for j in range(nj):
-                out[k, j] = 0.0
+            gx[:] = 0.0
             for i in range(n1):
                 gi = g1[i] * (1.0 - h1[i] * h1[i])
-                for j in range(nj):
-                    out[k, j] += gi * w1[k, i, j]
+                for t in range(m):
+                    gx[t] += gi * w1[k, i, t]
+            for t in range(m):
+                out[k, used[k, t]] = gx[t]
 
     _NUMBA = single
     return single
