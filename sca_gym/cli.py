@@ -165,6 +165,36 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_models(args: argparse.Namespace) -> int:
+    from .boundary import models_folder
+    from .learning import load_model
+    from .learning.paper import TABLE_VI, paper_row
+    from .submodels import SUBMODELS
+
+    robot = _robot(args)
+    folder = models_folder(args.models, args.margin)
+    print(f"{folder}: networks per submodel, metrics on the committed held-out sets; "
+          f"paper = Table VI test accuracy / TNR")
+    print("| SM | dim | params | epochs | train s | balanced acc | TPR | TNR | uniform acc "
+          "| uniform false-free | paper acc / TNR |")
+    print("|" + "---|" * 11)
+    rows = []
+    for sm in SUBMODELS:
+        card = load_model(folder, sm.number, robot).card
+        t, m = card["training"], card.get("metrics", {})
+        b, u = m.get("balanced", {}), m.get("uniform", {})
+        ref = paper_row(TABLE_VI, sm.number)
+        rows.append((b.get("accuracy", float("nan")), b.get("TNR", float("nan"))))
+        print(f"| {sm.number} | {sm.dim} | {card['n_parameters']} | {t['epochs']} | "
+              f"{t['seconds']:.0f} | {b.get('accuracy', float('nan')):.4f} | "
+              f"{b.get('TPR', float('nan')):.4f} | {b.get('TNR', float('nan')):.4f} | "
+              f"{u.get('accuracy', float('nan')):.4f} | "
+              f"{u.get('false_free_rate', float('nan')):.4f} | {ref[3]:.3f} / {ref[5]:.3f} |")
+    acc, tnr = np.mean(rows, axis=0)
+    print(f"| mean | | | | | {acc:.4f} | | {tnr:.4f} | | | 0.990 / 0.995 |")
+    return 0
+
+
 def cmd_bench_dataset(args: argparse.Namespace) -> int:
     from .benchmarks.dataset import run
 
@@ -276,6 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--margin", type=float)
     p.add_argument("--max-epochs", type=int, default=400)
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("models", help="the shipped models and their held-out metrics")
+    p.add_argument("--models", default="icub_v2_5", help="model set name or folder")
+    p.add_argument("--margin", default="1cm")
+    p.set_defaults(func=cmd_models)
 
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
     p.add_argument("dataset", help="dataset folder")

@@ -157,3 +157,18 @@ def test_report_runs_the_protocol_and_writes_tables(tmp_path):
     tables = open(f"{out}/tables.md").read()
     assert "Table VI" in tables and "Table IV" in tables and "| 9 | 9 |" in tables
     assert "/ 0.998" in tables  # the paper's test accuracy for submodels 9 and 10
+
+
+def test_centring_is_folded_exactly_into_the_first_layer(data):
+    """Training uses u = 2x - 1; the saved network must give the same predictions on x
+    as the trained one did on u (its validation accuracy is reproduced)."""
+    from sca_gym.dataset import load_dataset
+    from sca_gym.learning import train_network
+
+    d = load_dataset(data[0])
+    y = d.distance < 0.01
+    config = TrainConfig(seed=3, max_epochs=20, patience=20)
+    net, info = train_network(d.features, y, config)
+    val = np.random.default_rng(3).permutation(len(y))[:info["val_samples"]]
+    acc = np.mean((net.gamma(d.features[val]) < 0) == y[val])
+    assert acc == pytest.approx(info["val_accuracy"], abs=1.5 / len(val))

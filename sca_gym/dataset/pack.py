@@ -19,6 +19,7 @@ import zipfile
 
 import numpy as np
 
+from ..io import write_json
 from ..submodels import submodel
 from .config import DatasetConfig
 from .store import Dataset
@@ -27,7 +28,9 @@ _UM_CAP = 65535
 
 
 def pack_dataset(dataset: Dataset, path: str) -> int:
-    """Write ``dataset`` to ``path`` (npz) atomically; returns the file size in bytes."""
+    """Write ``dataset`` to ``path`` (npz) atomically, and its manifest (with the
+    records' content hash) beside it as ``<path without .npz>.json``; returns the npz
+    size in bytes."""
     bits = dataset.config.quantize
     if bits is None:
         features = dataset.features
@@ -42,6 +45,8 @@ def pack_dataset(dataset: Dataset, path: str) -> int:
                             label=dataset.label, pair=dataset.pair, bucket=dataset.bucket,
                             source=dataset.source)
     os.replace(tmp, path)
+    write_json({**dataset.manifest, "content_hash": dataset.content_hash,
+                "packed_file": os.path.basename(path)}, path.removesuffix(".npz") + ".json")
     return os.path.getsize(path)
 
 
