@@ -107,7 +107,23 @@ def _numba_single():
     except ImportError as exc:
         raise ValueError("backend 'numba' needs numba: pip install numba") from exc
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
+    def tanh(v):  # pragma: no cover
+        # tanh(y) by a [7/6] Pade approximant at y = v/16, then four doublings
+        # tanh(2y) = 2t / (1 + t^2) carried as a fraction p/q: only mul/add and two
+        # divisions, no libm call; within 5e-16 of np.tanh over the real line.
+        y = min(max(v, -19.0), 19.0) * 0.0625
+        y2 = y * y
+        p = y * (135135.0 + y2 * (17325.0 + y2 * (378.0 + y2)))
+        p = p / (135135.0 + y2 * (62370.0 + y2 * (3150.0 + 28.0 * y2)))
+        q = 1.0
+        p, q = 2.0 * p * q, p * p + q * q
+        p, q = 2.0 * p * q, p * p + q * q
+        p, q = 2.0 * p * q, p * p + q * q
+        p, q = 2.0 * p * q, p * p + q * q
+        return p / q
+
+    @numba.njit(cache=True, nogil=True, fastmath=True)
     def single(q, w1, used, n_used, b1, w2, b2, w3, b3, w, b, gamma, out,
                grad):  # pragma: no cover
         k_n, n1, width = w1.shape
@@ -127,18 +143,18 @@ def _numba_single():
                 s = b1[k, i]
                 for t in range(m):
                     s += w1[k, i, t] * x[t]
-                h1[i] = np.tanh(s)
+                h1[i] = tanh(s)
             for i in range(n2):
                 s = b2[k, i]
                 for j in range(n1):
                     s += w2[k, i, j] * h1[j]
-                h2[i] = np.tanh(s)
+                h2[i] = tanh(s)
             acc = b[k]
             for i in range(n3):
                 s = b3[k, i]
                 for j in range(n2):
                     s += w3[k, i, j] * h2[j]
-                h3[i] = np.tanh(s)
+                h3[i] = tanh(s)
                 acc += w[k, i] * h3[i]
             gamma[k] = acc
             if not grad:
