@@ -18,22 +18,13 @@ import platform
 import time
 
 import numpy as np
-from tqdm import tqdm
 
 from ..boundary import Boundary
 from ..bullet_checker import BulletChecker
 from ..io import write_json
 from ..mesh_checker import MeshChecker
 from ..robot import ICub
-
-
-def _per_posture(fn, q: np.ndarray, desc: str) -> tuple[np.ndarray, np.ndarray]:
-    out, times = [], []
-    for x in tqdm(q, desc=desc, unit="posture", leave=False):
-        t = time.perf_counter()
-        out.append(fn(x))
-        times.append(time.perf_counter() - t)
-    return np.array(out), np.array(times)
+from .timing import per_posture
 
 
 def _repeat_single(fn, q: np.ndarray, repeats: int = 20) -> np.ndarray:
@@ -79,16 +70,16 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     rows: dict[str, dict] = {}
 
     exact = MeshChecker(robot, cascade=False)
-    d_exact, t = _per_posture(exact.distances, q, "mesh exact")
+    d_exact, t = per_posture(exact.distances, q, "mesh exact")
     truth = d_exact < threshold
     rows["mesh exact"] = {"per_posture_s": float(np.median(t)), **_score(truth, truth)}
     cascade = MeshChecker(robot)
-    lab, t = _per_posture(lambda x: cascade.labels(x, collided=threshold,
+    lab, t = per_posture(lambda x: cascade.labels(x, collided=threshold,
                                                    near=max(threshold, cascade.cutoff)),
                           q, "mesh cascade")
     rows["mesh cascade"] = {"per_posture_s": float(np.median(t)), **_score(truth, lab == 0)}
     bullet = BulletChecker(robot)
-    d, t = _per_posture(bullet.distances, q, "pybullet")
+    d, t = per_posture(bullet.distances, q, "pybullet")
     rows["pybullet getClosestPoints"] = {"per_posture_s": float(np.median(t)),
                                         **_score(truth, d < threshold)}
     bullet.close()

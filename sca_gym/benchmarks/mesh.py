@@ -7,39 +7,29 @@ benchmark prints medians, the speed-up, and whether the labels are identical.
 from __future__ import annotations
 
 import platform
-import time
 
 import numpy as np
-from tqdm import tqdm
 
 from ..io import write_json
 from ..mesh_checker import MeshChecker
 from ..robot import ICub
 from ..submodels import SUBMODELS
-
-
-def _timed(fn, postures, desc: str) -> tuple[np.ndarray, np.ndarray]:
-    out, times = [], []
-    for q in tqdm(postures, desc=desc, unit="posture", leave=False):
-        t = time.perf_counter()
-        out.append(fn(q))
-        times.append(time.perf_counter() - t)
-    return np.array(out), np.array(times)
+from .timing import per_posture
 
 
 def run(robot: ICub, postures: int = 200, seed: int = 0, out: str | None = None) -> int:
     q = robot.sample(postures, np.random.default_rng(seed))
     brute = MeshChecker(robot, cascade=False)
     cascade = MeshChecker(robot)
-    labels_b, t_b = _timed(brute.labels, q, "brute force, whole body")
-    labels_c, t_c = _timed(cascade.labels, q, "cascade, whole body")
-    _, t_d = _timed(cascade.distances, q, "cascade distances, whole body")
+    labels_b, t_b = per_posture(brute.labels, q, "brute force, whole body")
+    labels_c, t_c = per_posture(cascade.labels, q, "cascade, whole body")
+    _, t_d = per_posture(cascade.distances, q, "cascade distances, whole body")
     per_sm = {}
     for sm in SUBMODELS:
-        _, tb = _timed(lambda x, k=sm.number: brute.labels(x, [k]), q[: max(20, postures // 5)],
-                       f"brute force, SM{sm.number}")
-        _, tc = _timed(lambda x, k=sm.number: cascade.labels(x, [k]), q,
-                       f"cascade, SM{sm.number}")
+        _, tb = per_posture(lambda x, k=sm.number: brute.labels(x, [k]),
+                            q[: max(20, postures // 5)], f"brute force, SM{sm.number}")
+        _, tc = per_posture(lambda x, k=sm.number: cascade.labels(x, [k]), q,
+                            f"cascade, SM{sm.number}")
         per_sm[sm.number] = (tb, tc)
     agree = bool(np.array_equal(labels_b, labels_c))
 
