@@ -166,30 +166,38 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_models(args: argparse.Namespace) -> int:
-    from .boundary import models_folder
-    from .learning import load_model
+    from .boundary import Boundary
+    from .learning import evaluate_boundary
     from .learning.paper import TABLE_VI, paper_row
     from .submodels import SUBMODELS
 
-    robot = _robot(args)
-    folder = models_folder(args.models, args.margin)
-    print(f"{folder}: networks per submodel, metrics on the committed held-out sets; "
-          f"paper = Table VI test accuracy / TNR")
-    print("| SM | dim | params | epochs | train s | balanced acc | TPR | TNR | uniform acc "
-          "| uniform false-free | paper acc / TNR |")
+    boundary = Boundary.load(args.models, args.margin, _robot(args))
+    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
+    print(f"{boundary.folder}: metrics on the held-out sets in {testsets}; paper = Table VI "
+          f"test accuracy / TNR")
+    print("| SM | network | params | epochs | train s | balanced acc | TPR | TNR | "
+          "uniform acc | uniform false-free | paper acc / TNR |")
     print("|" + "---|" * 11)
     rows = []
     for sm in SUBMODELS:
-        card = load_model(folder, sm.number, robot).card
-        t, m = card["training"], card.get("metrics", {})
+        card = boundary.cards.get(sm.number)
+        if card is not None:
+            m, t = card.get("metrics", {}), card["training"]
+            net, params = "own", str(card["n_parameters"])
+            epochs, secs = str(t["epochs"]), f"{t['seconds']:.0f}"
+        else:  # mirrored through the partner's network
+            m = {kind: evaluate_boundary(boundary, sm.number, os.path.join(
+                testsets, f"sm{sm.number:02d}-{kind}.npz")) for kind in ("balanced",
+                                                                         "uniform")}
+            net, params, epochs, secs = f"mirror of {sm.mirror_of}", "-", "-", "-"
         b, u = m.get("balanced", {}), m.get("uniform", {})
+        nan = float("nan")
         ref = paper_row(TABLE_VI, sm.number)
-        rows.append((b.get("accuracy", float("nan")), b.get("TNR", float("nan"))))
-        print(f"| {sm.number} | {sm.dim} | {card['n_parameters']} | {t['epochs']} | "
-              f"{t['seconds']:.0f} | {b.get('accuracy', float('nan')):.4f} | "
-              f"{b.get('TPR', float('nan')):.4f} | {b.get('TNR', float('nan')):.4f} | "
-              f"{u.get('accuracy', float('nan')):.4f} | "
-              f"{u.get('false_free_rate', float('nan')):.4f} | {ref[3]:.3f} / {ref[5]:.3f} |")
+        rows.append((b.get("accuracy", nan), b.get("TNR", nan)))
+        print(f"| {sm.number} | {net} | {params} | {epochs} | {secs} | "
+              f"{b.get('accuracy', nan):.4f} | {b.get('TPR', nan):.4f} | "
+              f"{b.get('TNR', nan):.4f} | {u.get('accuracy', nan):.4f} | "
+              f"{u.get('false_free_rate', nan):.4f} | {ref[3]:.3f} / {ref[5]:.3f} |")
     acc, tnr = np.mean(rows, axis=0)
     print(f"| mean | | | | | {acc:.4f} | | {tnr:.4f} | | | 0.990 / 0.995 |")
     return 0

@@ -5,11 +5,12 @@
 >>> evaluate_model(model, "models/icub_v2_5/testsets/sm01-uniform.npz")["false_free_rate"]
 """
 
-from .evaluate import evaluate_model
+from .evaluate import evaluate_boundary, evaluate_model
 from .metrics import confusion
 from .model import BoundaryModel, check_card, load_model, model_files
 from .network import HIDDEN, Network
 from .train import TrainConfig, train_model, train_network
 
 __all__ = ["HIDDEN", "BoundaryModel", "Network", "TrainConfig", "check_card", "confusion",
-           "evaluate_model", "load_model", "model_files", "train_model", "train_network"]
+           "evaluate_boundary", "evaluate_model", "load_model", "model_files", "train_model",
+           "train_network"]

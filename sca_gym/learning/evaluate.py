@@ -36,3 +36,26 @@ def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = 
                     "margin_m": margin, "uniform": data.config.uniform,
                     "eval_us_per_posture": float(np.median(times) * 1e6)})
     return metrics
+
+
+def evaluate_boundary(boundary, number: int, data_path: str,
+                      margin: float | None = None) -> dict:
+    """Metrics of the whole-body :class:`~sca_gym.Boundary` for submodel ``number`` on
+    that submodel's dataset: the records become full postures (other joints at the
+    zero posture the data was drawn at) and go through the fused evaluator, so a
+    mirrored submodel is scored through its partner's network."""
+    from ..dataset import load_dataset
+    from ..submodels import submodel
+
+    data = load_dataset(data_path)
+    if data.config.submodel != number:
+        raise ValueError(f"{data_path} holds submodel {data.config.submodel}, not {number}")
+    sm, robot = submodel(number), boundary.robot
+    q = np.tile(robot.zero(), (len(data), 1))
+    q[:, sm.features] = robot.lower[sm.features] + data.features.astype(np.float64) * (
+        robot.upper - robot.lower)[sm.features]
+    margin = boundary.margin if margin is None else margin
+    metrics = confusion(data.collided(margin), boundary.gamma(q)[:, number - 1])
+    metrics.update({"dataset": data_path, "content_hash": data.content_hash,
+                    "margin_m": margin, "network_of": boundary.sources[number]})
+    return metrics
