@@ -30,6 +30,8 @@ test: $(STAMP)
 # stopped): per submodel a 300k training set and the held-out test sets, then the
 # 1 cm and 3 cm networks, the packed test sets and the metrics in the model cards.
 SUBMODELS := 1 2 3 4 5 6 7 8 9 10
+# 3 cm networks only where a 3 cm boundary exists (see models/icub_v2_5/nn-3cm/set.json)
+SUBMODELS_3CM := 1 2 3 5 6 8
 CLI := $(VENV)/bin/sca-gym
 MODELS := models/icub_v2_5
 
@@ -44,14 +46,21 @@ datasets: $(STAMP)
 models: datasets
 	mkdir -p $(MODELS)/testsets
 	for k in $(SUBMODELS); do s=$$(printf %02d $$k); \
-	  for m in 1 3; do \
-	    $(CLI) train --submodel $$k --data data/train/sm$$s --margin 0.0$$m \
-	      --out $(MODELS)/nn-$${m}cm --quiet || exit 1; done; \
+	  $(CLI) train --submodel $$k --data data/train/sm$$s --margin 0.01 \
+	    --out $(MODELS)/nn-1cm --quiet || exit 1; \
 	  for kind in balanced uniform; do \
-	    $(CLI) pack data/test/sm$$s-$$kind $(MODELS)/testsets/sm$$s-$$kind.npz || exit 1; \
-	    for m in 1 3; do $(CLI) evaluate --model-dir $(MODELS)/nn-$${m}cm --submodel $$k \
-	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $$kind || exit 1; done; done; \
-	done
+	    $(CLI) pack data/test/sm$$s-$$kind $(MODELS)/testsets/sm$$s-$$kind.npz && \
+	    $(CLI) evaluate --model-dir $(MODELS)/nn-1cm --submodel $$k \
+	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $$kind || exit 1; done; done
+	for k in $(SUBMODELS_3CM); do s=$$(printf %02d $$k); \
+	  $(CLI) train --submodel $$k --data data/train/sm$$s --margin 0.03 \
+	    --out $(MODELS)/nn-3cm --quiet || exit 1; \
+	  for kind in balanced uniform; do \
+	    $(CLI) evaluate --model-dir $(MODELS)/nn-3cm --submodel $$k \
+	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $$kind && \
+	    $(CLI) evaluate --model-dir $(MODELS)/nn-3cm --submodel $$k --margin 0.01 \
+	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $${kind}_truth_1cm \
+	      || exit 1; done; done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Mapping
 
@@ -15,6 +16,7 @@ from .fused import FusedWeights, feature_map
 from .kernels import NumbaKernel, NumpyKernel, TorchKernel
 
 BACKENDS = ("numpy", "numba", "torch")
+SET_FILE = "set.json"  #: optional description of a model set (fallbacks, notes)
 
 
 def models_folder(name: str = "icub_v2_5", margin: str = "1cm") -> str:
@@ -85,6 +87,11 @@ class Boundary:
             self.sources[sm.number] = source
         self.weights = FusedWeights.build(entries).astype(self.dtype)
         self.backend = backend
+        # filled in by load(): where the networks came from and their margins (m)
+        self.folder: str | None = None
+        self.margin: float | None = None
+        self.margins: dict[int, float] = {}
+        self.notes: str | None = None
         self._numpy = NumpyKernel(self.weights)
         self._single = NumbaKernel(self.weights) if backend == "numba" else self._numpy
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
@@ -98,20 +105,35 @@ class Boundary:
         folder = models_folder(name, margin)
         robot = robot or ICub()
         models: dict[int, BoundaryModel] = {}
+        # set.json (optional): submodels taken from a sibling model set, and why
+        info = {}
+        if os.path.exists(os.path.join(folder, SET_FILE)):
+            with open(os.path.join(folder, SET_FILE)) as fh:
+                info = json.load(fh)
+        fallback = {int(k): v for k, v in info.get("fallback", {}).items()}
         for sm in SUBMODELS:
-            if all(os.path.exists(p) for p in model_files(folder, sm.number)):
-                models[sm.number] = load_model(folder, sm.number, robot)
-                if models[sm.number].method != "nn":
-                    raise ValueError(f"{folder}: submodel {sm.number} is a "
-                                     f"{models[sm.number].method} model; Boundary fuses "
-                                     f"networks (method nn) only")
-        margins = {m.margin for m in models.values()}
-        if len(margins) > 1:
-            raise ValueError(f"{folder} mixes models of different margins {sorted(margins)}")
+            source = folder
+            if not all(os.path.exists(p) for p in model_files(folder, sm.number)):
+                if sm.number not in fallback:
+                    continue
+                source = os.path.join(os.path.dirname(folder), fallback[sm.number])
+                if not all(os.path.exists(p) for p in model_files(source, sm.number)):
+                    continue  # not there either: mirrored from its partner, if any
+            models[sm.number] = load_model(source, sm.number, robot)
+            if models[sm.number].method != "nn":
+                raise ValueError(f"{source}: submodel {sm.number} is a "
+                                 f"{models[sm.number].method} model; Boundary fuses "
+                                 f"networks (method nn) only")
+        own = {m.margin for k, m in models.items() if k not in fallback}
+        if len(own) > 1:
+            raise ValueError(f"{folder} mixes models of different margins {sorted(own)}")
         boundary = cls({k: m.network for k, m in models.items()}, robot,
                        cards={k: m.card for k, m in models.items()}, **kwargs)
         boundary.folder = folder
-        boundary.margin = margins.pop() if margins else None
+        boundary.margin = info.get("margin_m", own.pop() if own else None)
+        boundary.margins = {sm.number: models[boundary.sources[sm.number]].margin
+                            for sm in SUBMODELS}
+        boundary.notes = info.get("why")
         return boundary
 
     # -- input ---------------------------------------------------------------------------
