@@ -284,6 +284,8 @@ def load_records(folder: str, config: DatasetConfig) -> dict:
 def load_dataset(path: str) -> Dataset:
     """A complete dataset: a folder written by :func:`generate_dataset` or a file
     written by :func:`pack_dataset`. Corrupt or missing parts raise ValueError."""
+    if not os.path.exists(path):
+        raise ValueError(f"no dataset at {path}: neither a dataset folder nor a packed file")
     if os.path.isfile(path):
         from .pack import load_packed
 
