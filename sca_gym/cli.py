@@ -187,9 +187,11 @@ def cmd_models(args: argparse.Namespace) -> int:
             epochs, secs = str(t["epochs"]), f"{t['seconds']:.0f}"
         else:  # mirrored through the partner's network
             m = {kind: evaluate_boundary(boundary, sm.number, os.path.join(
-                testsets, f"sm{sm.number:02d}-{kind}.npz")) for kind in ("balanced",
-                                                                         "uniform")}
+                testsets, f"sm{sm.number:02d}-{kind}.npz"), boundary.margins[sm.number])
+                for kind in ("balanced", "uniform")}
             net, params, epochs, secs = f"mirror of {sm.mirror_of}", "-", "-", "-"
+        if boundary.margins[sm.number] != boundary.margin:
+            net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
         b, u = m.get("balanced", {}), m.get("uniform", {})
         nan = float("nan")
         ref = paper_row(TABLE_VI, sm.number)

@@ -1,0 +1,69 @@
+"""The shipped models and held-out test sets: loadable, consistent, re-verifiable."""
+
+import os
+
+import numpy as np
+import pytest
+
+from sca_gym import SUBMODELS, Boundary
+from sca_gym.boundary import models_folder
+from sca_gym.dataset import load_dataset
+from sca_gym.learning import evaluate_boundary, evaluate_model, load_model
+
+MARGINS = {"1cm": 0.01, "3cm": 0.03}
+
+
+def _testset(kind: str, k: int) -> str:
+    root = os.path.dirname(models_folder("icub_v2_5", "1cm"))
+    return os.path.join(root, "testsets", f"sm{k:02d}-{kind}.npz")
+
+
+@pytest.mark.parametrize("margin", sorted(MARGINS))
+def test_shipped_boundary_loads_for_this_robot(margin, robot):
+    boundary = Boundary.load("icub_v2_5", margin, robot)
+    assert boundary.joint_names == robot.joint_names
+    assert boundary.margin == MARGINS[margin]
+    for sm in SUBMODELS:  # own network, or (not trained yet) the mirror partner's
+        own = sm.number in boundary.cards
+        assert boundary.sources[sm.number] == (sm.number if own else sm.mirror_of)
+    assert all(boundary.sources[k] == k for k in (1, 2, 3, 4, 8, 9))
+    g, d = boundary.gamma_and_grad(robot.sample(4, 0))
+    assert g.shape == (4, 10) and d.shape == (4, 10, 29) and np.isfinite(d).all()
+
+
+@pytest.mark.parametrize("k", [sm.number for sm in SUBMODELS])
+def test_card_metrics_are_reproduced_from_the_committed_test_sets(k, robot):
+    for margin in MARGINS:
+        folder = models_folder("icub_v2_5", margin)
+        if not os.path.exists(os.path.join(folder, f"sm{k:02d}.json")):
+            boundary = Boundary.load("icub_v2_5", margin, robot)
+            if boundary.margins[k] != MARGINS[margin]:  # a documented fallback (set.json)
+                assert margin == "3cm" and boundary.margins[k] == 0.01 and boundary.notes
+                continue
+            # mirrored through the partner's network: still scored on its own test set
+            assert evaluate_boundary(boundary, k, _testset("balanced", k))["accuracy"] > 0.5
+            continue
+        model = load_model(folder, k, robot)
+        assert model.card["robot"]["hash"] == robot.model_hash
+        assert model.card["training"]["command"].startswith("sca-gym train")
+        for kind in ("balanced", "uniform"):
+            recorded = model.card["metrics"][kind]
+            fresh = evaluate_model(model, _testset(kind, k))
+            assert fresh["content_hash"] == recorded["content_hash"]
+            for key in ("samples", "accuracy", "TN", "TP", "FN", "FP"):
+                assert fresh[key] == pytest.approx(recorded[key], abs=1e-12), (kind, key)
+        # the fused whole-body evaluator scores exactly like the submodel's own network
+        fused = evaluate_boundary(Boundary.load("icub_v2_5", margin, robot), k,
+                                  _testset("balanced", k))
+        assert fused["accuracy"] == pytest.approx(model.card["metrics"]["balanced"][
+            "accuracy"], abs=2e-5)
+
+
+def test_committed_test_sets_are_balanced_and_uniform_as_documented():
+    for sm in SUBMODELS:
+        balanced = load_dataset(_testset("balanced", sm.number))
+        uniform = load_dataset(_testset("uniform", sm.number))
+        assert len(balanced) >= 50000 and len(uniform) >= 20000
+        assert np.mean(balanced.label == 0) == pytest.approx(0.5, abs=0.01)
+        assert (uniform.source == 0).all() and uniform.config.uniform
+        assert balanced.config.seed != uniform.config.seed
