@@ -1,15 +1,23 @@
-"""Small file helpers: every result file is written atomically."""
+"""Small file helpers: every result file is written atomically, npz files are read
+back with their checksums verified."""
 
 from __future__ import annotations
 
 import json
 import os
+import zipfile
+
+import numpy as np
+
+
+def _tmp(path: str) -> str:
+    return f"{path}.{os.getpid()}.tmp"
 
 
 def write_text(text: str, path: str) -> None:
     """Write ``text`` to ``path``: a temporary file, then a rename, so a reader never
     sees a half-written file."""
-    tmp = f"{path}.{os.getpid()}.tmp"
+    tmp = _tmp(path)
     with open(tmp, "w") as fh:
         fh.write(text)
     os.replace(tmp, path)
@@ -18,3 +26,30 @@ def write_text(text: str, path: str) -> None:
 def write_json(data: dict, path: str) -> None:
     """Write ``data`` as indented JSON, atomically."""
     write_text(json.dumps(data, indent=1) + "\n", path)
+
+
+def write_npz(path: str, compressed: bool = False, sync: bool = False,
+              **arrays: np.ndarray) -> None:
+    """Write ``arrays`` as an npz file atomically (no pickles); ``sync`` flushes it to
+    disk before the rename, so a crash leaves the old file or the whole new one."""
+    tmp = _tmp(path)
+    with open(tmp, "wb") as fh:
+        (np.savez_compressed if compressed else np.savez)(fh, **arrays)
+        if sync:
+            fh.flush()
+            os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_npz(path: str) -> dict[str, np.ndarray]:
+    """All arrays of an npz file (no pickles), after checking every member's CRC;
+    ValueError says what is wrong with a truncated or corrupt file."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+        if bad is not None:
+            raise ValueError(f"checksum mismatch in {bad}")
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except (OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+        raise ValueError(f"unreadable ({exc})") from exc

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 
 import numpy as np
 
-from ..io import write_json
+from ..io import read_npz, write_json, write_npz
 from ..submodels import submodel
 from .config import DatasetConfig
 from .store import Dataset
@@ -38,13 +37,9 @@ def pack_dataset(dataset: Dataset, path: str) -> int:
         codes = np.floor(dataset.features.astype(np.float64) * 2**bits)
         features = codes.astype(np.uint8 if bits <= 8 else np.uint16)
     um = np.minimum(np.floor(dataset.distance.astype(np.float64) * 1e6), _UM_CAP)
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, manifest=np.array(json.dumps(dataset.manifest)),
-                            features=features, distance_um=um.astype(np.uint16),
-                            label=dataset.label, pair=dataset.pair, bucket=dataset.bucket,
-                            source=dataset.source)
-    os.replace(tmp, path)
+    write_npz(path, compressed=True, manifest=np.array(json.dumps(dataset.manifest)),
+              features=features, distance_um=um.astype(np.uint16), label=dataset.label,
+              pair=dataset.pair, bucket=dataset.bucket, source=dataset.source)
     write_json({**dataset.manifest, "content_hash": dataset.content_hash,
                 "packed_file": os.path.basename(path)}, path.removesuffix(".npz") + ".json")
     return os.path.getsize(path)
@@ -53,14 +48,10 @@ def pack_dataset(dataset: Dataset, path: str) -> int:
 def load_packed(path: str) -> Dataset:
     """Read a file written by :func:`pack_dataset`, verifying it."""
     try:
-        with zipfile.ZipFile(path) as zf:
-            if zf.testzip() is not None:
-                raise ValueError("checksum mismatch")
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
+        data = read_npz(path)
         manifest = json.loads(str(data.pop("manifest")))
         config = DatasetConfig.from_dict(manifest["config"])
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+    except (ValueError, KeyError) as exc:
         raise ValueError(f"{path} is not a readable packed sca-gym dataset ({exc})") from exc
     n, dim = len(data["label"]), submodel(config.submodel).dim
     if data["features"].shape != (n, dim):

@@ -16,12 +16,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..io import write_json
+from ..io import read_npz, write_json, write_npz
 from .config import DatasetConfig
 
 MANIFEST = "manifest.json"
@@ -45,29 +44,17 @@ def write_chunk(folder: str, config: DatasetConfig, index: int, records: dict) -
     path = chunk_path(folder, index)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     meta = {"config_key": config.key, "index": index, "stats": records["stats"]}
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, meta=np.array(json.dumps(meta)),
-                            **{k: records[k] for k in ARRAYS})
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    write_npz(path, compressed=True, sync=True, meta=np.array(json.dumps(meta)),
+              **{k: records[k] for k in ARRAYS})
 
 
 def read_chunk(folder: str, config: DatasetConfig, index: int, dim: int) -> dict:
     """Read and verify chunk ``index``; :class:`CorruptChunk` says what is wrong."""
     path = chunk_path(folder, index)
     try:
-        with zipfile.ZipFile(path) as zf:
-            bad = zf.testzip()
-            if bad is not None:
-                raise CorruptChunk(f"{path}: checksum mismatch in {bad}")
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except CorruptChunk:
-        raise
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise CorruptChunk(f"{path}: unreadable ({exc})") from exc
+        data = read_npz(path)
+    except ValueError as exc:
+        raise CorruptChunk(f"{path}: {exc}") from exc
     missing = (set(ARRAYS) | {"meta"}) - set(data)
     if missing:
         raise CorruptChunk(f"{path}: missing arrays {sorted(missing)}")

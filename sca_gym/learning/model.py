@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..io import write_json
+from ..io import write_json, write_npz
 from ..robot import ICub
 from ..submodels import submodel
 from .kernel import RBFExpansion
@@ -62,10 +62,7 @@ class BoundaryModel:
         """Write weights and card atomically; returns their paths."""
         os.makedirs(folder, exist_ok=True)
         npz, card = model_files(folder, self.submodel)
-        tmp = f"{npz}.{os.getpid()}.tmp"
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **self.network.arrays())
-        os.replace(tmp, npz)
+        write_npz(npz, **self.network.arrays())
         write_json(self.card, card)
         return npz, card
 
