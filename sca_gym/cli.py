@@ -105,17 +105,14 @@ def cmd_pack(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     import shlex
 
-    from .dataset import load_dataset
     from .learning import TrainConfig, train_model
 
-    held = load_dataset(args.data).config.submodel
-    if held != args.submodel:
-        raise ValueError(f"{args.data} holds a dataset of submodel {held}, not {args.submodel}")
     config = TrainConfig(seed=args.seed, max_epochs=args.max_epochs,
                          max_minutes=args.max_minutes, device=args.device)
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
-                        progress=not args.quiet, kernel_size=args.kernel_size)
+                        progress=not args.quiet, kernel_size=args.kernel_size,
+                        submodel=args.submodel)
     t = model.card["training"]
     print(f"submodel {args.submodel} ({args.method}): training accuracy "
           f"{t['train_accuracy']:.4f}, {t['seconds']:.0f} s; wrote {args.out}")

@@ -32,7 +32,8 @@ import numpy as np
 
 from ..labels import LABEL_COLLIDED, LABEL_NEAR, classify
 from ..mesh_checker import MeshChecker
-from ..submodels import submodel
+from ..robot import ICub
+from ..submodels import Submodel, submodel
 from .config import DatasetConfig
 
 SOURCE_UNIFORM, SOURCE_PERTURBED = 0, 1
@@ -61,6 +62,15 @@ def _snap(x: np.ndarray, bits: int | None) -> np.ndarray:
     return x.astype(np.float32)
 
 
+def submodel_postures(robot: ICub, sm: Submodel, x: np.ndarray) -> np.ndarray:
+    """Postures (N, 29) in radians for a submodel's features ``x`` (N, dim) in [0, 1],
+    every other joint at the held posture :meth:`ICub.zero`, as the data is drawn."""
+    q = np.tile(robot.zero(), (len(x), 1))
+    f = sm.features
+    q[:, f] = robot.lower[f] + np.asarray(x, dtype=np.float64) * (robot.upper - robot.lower)[f]
+    return q
+
+
 def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> dict:
     """Records of chunk ``index``: a dict of arrays ``features`` (n, dim) float32,
     ``label`` (n,) int8 (0 collided, 1 near, 2 free), ``distance`` (n,) float32 in
@@ -76,8 +86,6 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
     rows = config.chunk_rows(index)
     need = np.array(config.quotas(rows))
     pair_index = {p: i for i, p in enumerate(checker.pairs[sm.number])}
-    held = robot.zero()
-    lo, span = robot.lower[sm.features], (robot.upper - robot.lower)[sm.features]
 
     out = {k: [] for k in ("features", "label", "distance", "pair", "bucket", "source")}
     # Perturbation seeds per label (collided, near): features and family (the uniform
@@ -142,8 +150,7 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
                 x[over] = uniform[over]
         source = (parent >= 0).astype(np.int8)
         x = _snap(x, config.quantize)
-        q = np.tile(held, (m, 1))
-        q[:, sm.features] = lo + x.astype(np.float64) * span
+        q = submodel_postures(robot, sm, x)
         # Screen the batch with bounding spheres: a proposal whose bound is at least the
         # checker's cutoff gets exactly the checker's answer without an FCL call.
         dist, pair = checker.sphere_bounds(q, sm.number)

@@ -10,6 +10,16 @@ from .metrics import confusion
 from .model import BoundaryModel
 
 
+def median_eval_seconds(gamma, x: np.ndarray, n: int = 200) -> float:
+    """Median seconds of ``gamma`` on one posture (rows of ``x``, one at a time)."""
+    times = []
+    for row in x[:n]:
+        t = time.perf_counter()
+        gamma(row[None])
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
 def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = None) -> dict:
     """Metrics (:func:`sca_gym.learning.metrics.confusion`) of ``model`` on a dataset,
     with the dataset's hash and the median evaluation time per posture (numpy, one
@@ -27,14 +37,10 @@ def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = 
                          f"model was trained on")
     margin = model.margin if margin is None else margin
     metrics = confusion(data.collided(margin), model.gamma(data.features))
-    times = []
-    for x in data.features[:200]:
-        t = time.perf_counter()
-        model.gamma(x[None])
-        times.append(time.perf_counter() - t)
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,
                     "margin_m": margin, "uniform": data.config.uniform,
-                    "eval_us_per_posture": float(np.median(times) * 1e6)})
+                    "eval_us_per_posture": 1e6 * median_eval_seconds(model.gamma,
+                                                                       data.features)})
     return metrics
 
 
@@ -45,15 +51,13 @@ def evaluate_boundary(boundary, number: int, data_path: str,
     zero posture the data was drawn at) and go through the fused evaluator, so a
     mirrored submodel is scored through its partner's network."""
     from ..dataset import load_dataset
+    from ..dataset.sampler import submodel_postures
     from ..submodels import submodel
 
     data = load_dataset(data_path)
     if data.config.submodel != number:
         raise ValueError(f"{data_path} holds submodel {data.config.submodel}, not {number}")
-    sm, robot = submodel(number), boundary.robot
-    q = np.tile(robot.zero(), (len(data), 1))
-    q[:, sm.features] = robot.lower[sm.features] + data.features.astype(np.float64) * (
-        robot.upper - robot.lower)[sm.features]
+    q = submodel_postures(boundary.robot, submodel(number), data.features)
     margin = boundary.margin if margin is None else margin
     metrics = confusion(data.collided(margin), boundary.gamma(q)[:, number - 1])
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,

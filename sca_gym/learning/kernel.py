@@ -64,6 +64,16 @@ class RBFExpansion:
                    float(a["bias"]), float(a["gamma_rbf"]))
 
 
+def fit_kernel(method: str, x: np.ndarray, collided: np.ndarray, c: float, g: float,
+               seed: int = 0) -> tuple[RBFExpansion, dict]:
+    """Train the kernel baseline ``method`` ("svm" or "sparse-svm") with C and g."""
+    if method == "svm":
+        return train_svm(x, collided, c, g)
+    if method == "sparse-svm":
+        return train_budgeted(x, collided, c, g, seed=seed)
+    raise ValueError(f"unknown kernel method {method!r}; use svm or sparse-svm")
+
+
 def _labels(collided: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(collided, dtype=bool), -1, 1)
 

@@ -20,23 +20,14 @@ from ..dataset import load_dataset
 from ..io import write_json, write_text
 from ..submodels import SUBMODELS
 from . import paper
-from .kernel import grid_search_svm, train_budgeted, train_svm
+from .evaluate import median_eval_seconds
+from .kernel import fit_kernel, grid_search_svm
 from .metrics import confusion
 from .train import TrainConfig, train_network
 
 METHODS = ("nn", "svm", "sparse-svm")
 _TABLES = {"nn": ("VI", paper.TABLE_VI), "svm": ("IV", paper.TABLE_IV),
            "sparse-svm": ("V", paper.TABLE_V)}
-
-
-def _eval_time(fn, x: np.ndarray) -> float:
-    """Median seconds to evaluate one posture."""
-    times = []
-    for row in x[:200]:
-        t = time.perf_counter()
-        fn(row[None])
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dict | None,
@@ -48,15 +39,14 @@ def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dic
         fit_rows = train
     else:
         fit_rows = train[:kernel_size]
-        fit = train_svm if method == "svm" else train_budgeted
-        kwargs = {} if method == "svm" else {"seed": seed}
-        model, _ = fit(x[fit_rows], y[fit_rows], hyper["C"], hyper["gamma"], **kwargs)
+        model, _ = fit_kernel(method, x[fit_rows], y[fit_rows], hyper["C"], hyper["gamma"],
+                              seed)
     seconds = time.perf_counter() - t
     m = confusion(y[test], model.gamma(x[test]))
     m["train_accuracy"] = confusion(y[fit_rows], model.gamma(x[fit_rows]))["accuracy"]
     m.update({"train_seconds": seconds, "train_samples": int(len(fit_rows)),
               "n_parameters": model.n_parameters,
-              "eval_ms_per_posture": 1e3 * _eval_time(model.gamma, x[test])})
+              "eval_ms_per_posture": 1e3 * median_eval_seconds(model.gamma, x[test])})
     if method != "nn":
         m["n_sv"] = int(len(model.coef))
     return m

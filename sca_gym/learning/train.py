@@ -174,14 +174,13 @@ def collided_labels(data, margin: float | None) -> tuple[np.ndarray, float]:
 
 def _train_kernel(method: str, x: np.ndarray, collided: np.ndarray, seed: int,
                   size: int, hyper: dict | None):
-    from .kernel import grid_search_svm, train_budgeted, train_svm
+    from .kernel import fit_kernel, grid_search_svm
 
     rng = np.random.default_rng(seed)
     search = hyper or grid_search_svm(x, collided, seed=seed)
     sub = rng.permutation(len(x))[:size]
-    fit = train_svm if method == "svm" else train_budgeted
-    kwargs = {} if method == "svm" else {"seed": seed}
-    model, info = fit(x[sub], collided[sub], search["C"], search["gamma"], **kwargs)
+    model, info = fit_kernel(method, x[sub], collided[sub], search["C"], search["gamma"],
+                             seed)
     train_acc = float(np.mean((model.gamma(x[sub]) < 0) == collided[sub]))
     info.update({"train_accuracy": train_acc, "train_samples": int(len(sub)),
                  "C": search["C"], "gamma": search["gamma"],
@@ -195,7 +194,8 @@ def _train_kernel(method: str, x: np.ndarray, collided: np.ndarray, seed: int,
 def train_model(data_path: str, out: str | None = None, method: str = "nn", seed: int = 0,
                 margin: float | None = None, config: TrainConfig | None = None,
                 command: str | None = None, progress: bool = False,
-                kernel_size: int = 20000, hyper: dict | None = None):
+                kernel_size: int = 20000, hyper: dict | None = None,
+                submodel: int | None = None):
     """Train the boundary model of the dataset's submodel and (with ``out``) save it.
 
     Args:
@@ -205,6 +205,7 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
             trained on ``kernel_size`` records; C and g from ``hyper`` or a grid search).
         margin: collided threshold in metres (default: the dataset's).
         command: the command line recorded in the model card.
+        submodel: when given, the dataset must be of this submodel.
     """
     from ..dataset import load_dataset
     from ..provenance import code_version
@@ -215,6 +216,9 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
     if method not in ("nn", "svm", "sparse-svm"):
         raise ValueError(f"unknown method {method!r}; use nn, svm or sparse-svm")
     data = load_dataset(data_path)
+    if submodel is not None and data.config.submodel != submodel:
+        raise ValueError(f"{data_path} holds a dataset of submodel {data.config.submodel}, "
+                         f"not {submodel}")
     robot = ICub(data.config.robot)
     if data.manifest["robot"]["hash"] != robot.model_hash:
         raise ValueError(f"{data_path} was generated from other URDF/mesh files than the "
