@@ -73,7 +73,7 @@ def cmd_symmetry(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
-    return run_demo(_robot(args))
+    return run_demo(_robot(args), trials=args.trials, out=args.out)
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
@@ -221,6 +221,53 @@ def cmd_bench_mesh(args: argparse.Namespace) -> int:
     return run(_robot(args), postures=args.postures, seed=args.seed, out=args.out)
 
 
+def cmd_bench_ik(args: argparse.Namespace) -> int:
+    from .benchmarks.ik import run
+
+    box_range = pickup_range(args.box_range)
+    run(_robot(args), trials=args.trials, seed=args.seed, solver=args.solver,
+        timing_trials=args.timing_trials, models=args.models, model_margin=args.margin,
+        gamma_margin=args.gamma_margin, box_range=box_range, out=args.out, plot=args.plot,
+        pictures=args.pictures, progress=not args.quiet)
+    return 0
+
+
+def pickup_range(values: list[float] | None):
+    from .ik.pickup import BOX_RANGE
+
+    if values is None:
+        return BOX_RANGE
+    lo_hi = np.asarray(values, dtype=float).reshape(3, 2)
+    if np.any(lo_hi[:, 0] > lo_hi[:, 1]):
+        raise ValueError(f"--box-range wants x_lo x_hi y_lo y_hi z_lo z_hi, got {values}")
+    return tuple(map(tuple, lo_hi))
+
+
+def cmd_render_posture(args: argparse.Namespace) -> int:
+    from .mesh_checker import MeshChecker
+    from .postures import POSTURES, posture
+    from .sim import save_posture_png
+
+    robot = _robot(args)
+    if args.posture in POSTURES:
+        q = posture(args.posture, robot)
+    else:
+        q = np.asarray([float(v) for v in args.posture.split(",")])
+        if q.shape not in ((29,), (36,)):
+            raise ValueError(f"--posture takes a named posture {sorted(POSTURES)} or 29 "
+                             f"(joints) or 36 (floating base) comma-separated numbers; got "
+                             f"{q.size} numbers")
+    joints = robot.check_posture(q[-29:])
+    d, pairs = MeshChecker(robot).query(joints)
+    links = sorted({n for dist, p in zip(d, pairs, strict=True) if dist < args.threshold
+                    for n in p})
+    title = f"{args.posture[:40]}: " + (f"collided: {', '.join(links)}" if links
+                                         else "collision-free")
+    print(save_posture_png(args.out, q, links, robot, title))
+    print(title)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sca-gym",
@@ -248,7 +295,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output JSON (default: the shipped file)")
     p.set_defaults(func=cmd_symmetry)
 
-    p = sub.add_parser("demo", help="robot summary and a mesh-checker demonstration")
+    p = sub.add_parser("demo", help="shipped Gamma vs the mesh checker, then a short "
+                       "pick-up IK benchmark (the main job of `make demo`)")
+    p.add_argument("--trials", type=int, default=50, help="boxes of the IK benchmark")
+    p.add_argument("--out", default="demo_output", help="folder for JSON and pictures")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("dataset", help="generate (or resume) a submodel's dataset")
@@ -361,6 +411,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="write the results as JSON here")
     p.set_defaults(func=cmd_bench_mesh)
+
+    p = bench.add_parser("ik", help="pick-up IK benchmark, the paper's Table III")
+    p.add_argument("--trials", type=int, default=1000, help="random boxes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--solver", default="daqp", choices=["daqp", "osqp", "proxsuite"],
+                   help="QP back end for every box (the others are timed side by side)")
+    p.add_argument("--timing-trials", type=int, default=50,
+                   help="boxes on which every QP back end is timed")
+    p.add_argument("--models", default="icub_v2_5", help="shipped model set or folder")
+    p.add_argument("--margin", default="1cm", help="model set margin (1cm or 3cm)")
+    p.add_argument("--gamma-margin", type=float, default=0.0,
+                   help="learned rows keep Gamma >= this instead of >= 0")
+    p.add_argument("--box-range", type=float, nargs=6, metavar="M",
+                   help="box centre range x_lo x_hi y_lo y_hi z_lo z_hi (m, ground frame)")
+    p.add_argument("--out", help="write the results as JSON here")
+    p.add_argument("--plot", help="write a PNG chart here")
+    p.add_argument("--pictures", help="folder for the posture pictures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_bench_ik)
+
+    p = sub.add_parser("render-posture", help="PNG of a posture, collided links in red")
+    p.add_argument("--posture", default="zero",
+                   help="a named posture or comma-separated joint angles (rad)")
+    p.add_argument("--threshold", type=float, default=1e-6,
+                   help="links closer than this (m) are drawn red (default: contact)")
+    p.add_argument("--out", default="posture.png")
+    p.set_defaults(func=cmd_render_posture)
     return parser
 
 

@@ -1,4 +1,5 @@
-"""``make demo``: the shipped boundary functions Gamma against the exact mesh checker."""
+"""``make demo``: the shipped boundary functions Gamma against the exact mesh checker,
+then the main job: the pick-up IK benchmark (paper Table III) on 50 boxes."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from .robot import ICub
 from .submodels import SUBMODELS
 
 
-def run_demo(robot: ICub) -> int:
+def run_demo(robot: ICub, trials: int = 50, out: str = "demo_output") -> int:
     print(robot.summary())
     t0 = time.perf_counter()
     checker = MeshChecker(robot)
@@ -59,4 +60,10 @@ def run_demo(robot: ICub) -> int:
           f"{100 * np.mean(truth == learned):.1f} %")
     print(f"whole-body label: mesh cascade {dt_mesh * 1e3:.2f} ms, Gamma + gradient of all "
           f"ten submodels {dt_nn * 1e6:.1f} us ({dt_mesh / dt_nn:.0f}x faster)")
+
+    from .benchmarks.ik import run
+
+    print(f"\nPick-up IK (paper Table III), {trials} boxes; results in {out}/")
+    run(robot, trials=trials, timing_trials=min(trials, 20), out=f"{out}/ik.json",
+        plot=f"{out}/ik.png", pictures=out, progress=False)
     return 0

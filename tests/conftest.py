@@ -11,3 +11,10 @@ def robot() -> ICub:
 @pytest.fixture(scope="session")
 def checker(robot) -> MeshChecker:
     return MeshChecker(robot)
+
+
+@pytest.fixture(scope="session")
+def boundary(robot):
+    from sca_gym import Boundary
+
+    return Boundary.load(robot=robot)

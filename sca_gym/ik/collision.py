@@ -1,0 +1,173 @@
+"""Self-collision strategies of the differential IK, interchangeable.
+
+Each strategy turns the current posture into :class:`CollisionTerms`: hard rows
+``C dq <= d`` and/or soft rows ``J dq ~ e`` with weights, over the IK's velocity (35,)
+(base 6 + joints 29).
+
+* :class:`NoCollision`: nothing (the paper's "No SCA").
+* :class:`LearnedCollision`: one row per submodel from the learned boundary,
+  ``-grad Gamma_i(q) . dq <= ln(Gamma_i(q) + 1)`` (:func:`sca_gym.constraints.collision_rows`;
+  the base columns are 0: self-collision does not depend on the base).
+* :class:`RepulsionCollision`: the paper's Jacobian baseline, eq. (7). For each submodel
+  the closest points p1, p2 between its two link groups (FCL on the links' convex hulls),
+  ``v = (p1 - p2) / |p1 - p2|``, and the soft task ``(J_p1 - J_p2) dq = s v + sigma``
+  with weight S, active while the hulls are closer than ``activation``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import fcl
+import numpy as np
+
+from ..boundary import Boundary
+from ..collision_pairs import load_pairs
+from ..constraints import collision_rows
+from ..geometry import load_link_geometry
+from ..labels import NEAR
+
+if TYPE_CHECKING:
+    from .solver import DifferentialIK
+
+BASE = 6
+
+
+@dataclass
+class CollisionTerms:
+    """Hard rows ``C dq <= d`` (k, 35), (k,) and optional soft rows (m, 35), (m,), (m,)."""
+
+    C: np.ndarray
+    d: np.ndarray
+    soft_J: np.ndarray | None = None
+    soft_e: np.ndarray | None = None
+    soft_w: np.ndarray | None = None
+
+
+class CollisionStrategy:
+    """Base class; ``terms(ik, joints)`` is called once per IK iteration after the IK
+    has updated its kinematics at the current configuration."""
+
+    name = "base"
+
+    def terms(self, ik: DifferentialIK, joints: np.ndarray) -> CollisionTerms:
+        raise NotImplementedError  # pragma: no cover - interface
+
+
+class NoCollision(CollisionStrategy):
+    """No self-collision handling."""
+
+    name = "none"
+
+    def terms(self, ik, joints):
+        return CollisionTerms(np.zeros((0, ik.nv)), np.zeros(0))
+
+
+class LearnedCollision(CollisionStrategy):
+    """The learned rows of eq. (6), one per submodel.
+
+    Args:
+        boundary: the learned Gamma; default ``Boundary.load()`` (shipped, 1 cm).
+        margin: rows use Gamma - margin, keeping Gamma >= margin instead of >= 0.
+        floor: lower clip of ln(Gamma + 1) (see :func:`collision_rows`).
+    """
+
+    name = "learned"
+
+    def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
+                 floor: float = -1.0) -> None:
+        self.boundary = boundary or Boundary.load()
+        self.margin, self.floor = margin, floor
+        self._C: np.ndarray | None = None
+
+    def terms(self, ik, joints):
+        # The IK hands over validated joints: skip Boundary's input checks (~10 us).
+        gamma, grad = self.boundary._single.single(
+            np.asarray(joints, dtype=self.boundary.dtype), True)
+        C_joints, d = collision_rows(gamma - self.margin, grad, self.floor)
+        if self._C is None or self._C.shape != (len(d), ik.nv):
+            self._C = np.zeros((len(d), ik.nv))
+        self._C[:, BASE:] = C_joints
+        return CollisionTerms(self._C, d)
+
+
+class RepulsionCollision(CollisionStrategy):
+    """The Jacobian repulsion baseline of eq. (7) on convex hulls.
+
+    Args:
+        robot: the iCub whose link hulls are used.
+        scale: s, metres per iteration the closest points are asked to separate.
+        weight: S, the task weight (same for the three rows of each submodel).
+        activation: hulls farther apart than this (m) add no task.
+    """
+
+    name = "repulsion"
+
+    def __init__(self, robot, scale: float = 0.02, weight: float = 1.0,
+                 activation: float = NEAR) -> None:
+        self.scale, self.weight, self.activation = scale, weight, activation
+        geometry = load_link_geometry(robot)
+        pairs = load_pairs(robot)
+        links = sorted({name for p in pairs.values() for pair in p for name in pair})
+        self.links = tuple(links)
+        index = {name: i for i, name in enumerate(links)}
+        self._hull = [fcl.CollisionObject(geometry[n].convex()) for n in links]
+        self._center = np.array([geometry[n].center for n in links])
+        self._radius = np.array([geometry[n].radius for n in links])
+        self._pairs = {k: (np.array([index[a] for a, _ in p]), np.array([index[b] for _, b in p]))
+                       for k, p in pairs.items()}
+        self._request = fcl.DistanceRequest(enable_nearest_points=True)
+        self.last_distances: dict[int, float] = {}
+
+    def _point_jacobian(self, ik, frame: str, point: np.ndarray) -> np.ndarray:
+        J = ik.frame_jacobian(frame)
+        r = point - ik.frame_placement(frame).translation
+        # v_p = v_o + w x r = v_o - [r]x w
+        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        return J[:3] - skew @ J[3:]
+
+    def terms(self, ik, joints):
+        poses = [ik.frame_placement(n) for n in self.links]
+        R = np.array([p.rotation for p in poses])
+        t = np.array([p.translation for p in poses])
+        centers = np.einsum("lij,lj->li", R, self._center) + t
+        placed: set[int] = set()
+        rows_J, rows_e = [], []
+        self.last_distances = {}
+        for k, (a, b) in self._pairs.items():
+            gap = (np.linalg.norm(centers[a] - centers[b], axis=1) - self._radius[a]
+                   - self._radius[b])
+            near = np.flatnonzero(gap < self.activation)
+            best = (np.inf, None)
+            for j in near:
+                ia, ib = int(a[j]), int(b[j])
+                for i in (ia, ib):
+                    if i not in placed:
+                        self._hull[i].setTransform(fcl.Transform(R[i], t[i]))
+                        placed.add(i)
+                result = fcl.DistanceResult()
+                dist = fcl.distance(self._hull[ia], self._hull[ib], self._request, result)
+                if dist < best[0]:
+                    best = (dist, (ia, ib, np.array(result.nearest_points[0]),
+                                   np.array(result.nearest_points[1])))
+            if best[1] is None or best[0] >= self.activation:
+                continue
+            self.last_distances[k] = float(best[0])
+            ia, ib, p1, p2 = best[1]
+            v = p1 - p2
+            if best[0] <= 1e-6 or np.linalg.norm(v) < 1e-9:
+                # Overlapping hulls: nearest points are meaningless; push centres apart.
+                v = centers[ia] - centers[ib]
+            v = v / max(np.linalg.norm(v), 1e-12)
+            J_rel = (self._point_jacobian(ik, self.links[ia], p1)
+                     - self._point_jacobian(ik, self.links[ib], p2))
+            rows_J.append(J_rel)
+            rows_e.append(self.scale * v)
+        empty = CollisionTerms(np.zeros((0, ik.nv)), np.zeros(0))
+        if not rows_J:
+            return empty
+        J = np.vstack(rows_J)
+        empty.soft_J, empty.soft_e = J, np.concatenate(rows_e)
+        empty.soft_w = np.full(len(J), self.weight)
+        return empty

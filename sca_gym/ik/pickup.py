@@ -1,0 +1,88 @@
+"""The paper's pick-up scenario (Section VI, Table III): standing iCub, box on the ground.
+
+World frame ("ground frame"): origin on the ground midway between the soles, x forward,
+y to the robot's left, z up. The iCub's root link faces x-backward, so the standing
+base is turned by 180 deg about z.
+
+A box centre is drawn uniformly in :data:`BOX_RANGE` (the paper's area unless changed);
+the hand targets are the box centre +/- :data:`HAND_OFFSET` in y, with the hands
+pointing down (soft). Feet stay where they stand (hard), the CoM x-y stays over the
+mid-feet point (hard) and its height is pulled softly to :data:`COM_HEIGHT`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..postures import posture
+from ..robot import ICub
+from .tasks import HARD, Task, com_task, orientation_task, position_task
+
+#: Box centre range in the ground frame, (low, high) per axis, metres: the paper's.
+BOX_RANGE = ((0.05, 0.25), (-0.25, 0.0), (0.0, 0.2))
+HAND_OFFSET = 0.1
+COM_HEIGHT = 0.53
+#: Task weights of the paper's benchmark (hard = equality).
+WEIGHTS = {"hand_position": 1.0, "hand_orientation": 1e-5, "feet": HARD,
+           "com_xy": HARD, "com_z": 0.01, "trunk_orientation": 0.01}
+HANDS = ("l_hand", "r_hand")
+FEET = ("l_sole", "r_sole")
+TRUNK = ("root_link", "chest")
+
+
+def standing_configuration(robot: ICub) -> np.ndarray:
+    """The fixed initial posture (36,): "home" arms, straight legs, soles flat on the
+    ground, mid-feet at the origin, facing +x."""
+    joints = posture("home", robot)
+    kin = robot.floating
+    turn = pin.Quaternion(pin.utils.rpyToMatrix(0.0, 0.0, np.pi))
+    quat = np.array([turn.x, turn.y, turn.z, turn.w])
+    q = np.concatenate([[0.0, 0.0, 0.0], quat, joints])
+    mid = np.mean([kin.frame_pose(q, f)[:3, 3] for f in FEET], axis=0)
+    q[:3] -= mid
+    return q
+
+
+def sample_boxes(n: int, seed: int = 0, box_range=BOX_RANGE) -> np.ndarray:
+    """``n`` box centres (n, 3) drawn uniformly in ``box_range``, seeded."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(box_range, dtype=float).T
+    return lo + rng.random((n, 3)) * (hi - lo)
+
+
+def hand_targets(box: np.ndarray) -> dict[str, np.ndarray]:
+    """Left and right hand targets at the box sides (m)."""
+    box = np.asarray(box, dtype=float)
+    return {"l_hand": box + [0.0, HAND_OFFSET, 0.0], "r_hand": box - [0.0, HAND_OFFSET, 0.0]}
+
+
+def pickup_tasks(robot: ICub, q0: np.ndarray, box: np.ndarray,
+                 weights: dict | None = None) -> list[Task]:
+    """The benchmark's task list for one box, from the standing configuration ``q0``."""
+    w = {**WEIGHTS, **(weights or {})}
+    kin = robot.floating
+    tasks: list[Task] = []
+    # "Pointing down": the hands' orientation when the arms hang straight down (all arm
+    # joints at their zero posture), base as in q0.
+    hanging = np.concatenate([q0[:7], robot.zero()])
+    for hand, target in hand_targets(box).items():
+        tasks.append(position_task(hand, target, w["hand_position"]))
+        tasks.append(orientation_task(hand, kin.frame_pose(hanging, hand)[:3, :3],
+                                      w["hand_orientation"]))
+    for foot in FEET:
+        pose = kin.frame_pose(q0, foot)
+        tasks.append(position_task(foot, pose[:3, 3], w["feet"]))
+        tasks.append(orientation_task(foot, pose[:3, :3], w["feet"]))
+    mid = np.mean([kin.frame_pose(q0, f)[:3, 3] for f in FEET], axis=0)
+    tasks.append(com_task([mid[0], mid[1], mid[2] + COM_HEIGHT],
+                          [w["com_xy"], w["com_xy"], w["com_z"]]))
+    for link in TRUNK:
+        tasks.append(orientation_task(link, kin.frame_pose(q0, link)[:3, :3],
+                                      w["trunk_orientation"]))
+    return tasks
+
+
+def hand_error(errors: dict[str, float]) -> float:
+    """The paper's d = (|e_left| + |e_right|) / 2 from an :class:`IKResult`'s errors (m)."""
+    return 0.5 * (errors["l_hand_position"] + errors["r_hand_position"])

@@ -1,0 +1,248 @@
+"""Differential inverse kinematics of the floating-base iCub as a QP (paper eq. 6).
+
+Each iteration linearises the tasks at q and solves, over the velocity dq (35,) = base
+(6, Pinocchio free-flyer convention) + 29 joints,
+
+.. math::
+
+    \\min_{\\Delta q}\\; \\sum_t \\|J_t \\Delta q - e_t\\|^2_{Q_t}
+        + \\Delta q^T R \\Delta q
+    \\quad\\text{s.t.}\\quad J_h \\Delta q = e_h,\\;
+    q^- - q \\le \\Delta q_{joints} \\le q^+ - q,\\;
+    C \\Delta q \\le d,
+
+then sets q <- q (+) dq. The soft tasks' slack form of the paper
+(``J dq = e + delta``, cost ``delta^T Q delta``) is solved with the slack eliminated,
+which is the same problem with 35 instead of 35 + #rows variables; hard tasks
+(weight :data:`~sca_gym.ik.tasks.HARD`) are the equalities ``J_h dq = e_h``. The
+collision strategy (:mod:`sca_gym.ik.collision`) adds the rows ``C dq <= d`` (learned)
+or soft repulsion rows (Jacobian baseline).
+
+A QP that fails or is infeasible is never applied: the iteration keeps q (dq = 0),
+stops, and the result lists the failure.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..checks import as_batch, check_limits
+from ..qp import QPSolver, make_solver
+from ..robot import ICub
+from .collision import CollisionStrategy, NoCollision
+from .tasks import Task
+
+BASE_BOUND = 1e6  # the base velocity is unbounded; a large finite box suits every solver
+
+
+@dataclass
+class IKResult:
+    """Outcome of :meth:`DifferentialIK.solve`.
+
+    Attributes:
+        q: final floating-base configuration (36,): base position (m), quaternion
+            (x, y, z, w), 29 joints (rad).
+        iterations: iterations whose step was applied.
+        failures: (iteration, solver status) for each QP that failed (at most one: the
+            solve stops there, keeping the last good q).
+        errors: final task errors, name -> norm of e (m or rad).
+        seconds: wall time of the iterations.
+    """
+
+    q: np.ndarray
+    iterations: int
+    failures: list[tuple[int, str]] = field(default_factory=list)
+    errors: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    @property
+    def joints(self) -> np.ndarray:
+        """The 29 joint angles of :attr:`q`, radians."""
+        return self.q[7:]
+
+
+class DifferentialIK:
+    """Whole-body differential IK with pluggable self-collision handling.
+
+    Args:
+        robot: the iCub (its floating-base kinematics are used).
+        collision: a collision strategy; default :class:`NoCollision`.
+        solver: QP back end name (``"osqp"``, ``"daqp"``, ``"proxsuite"``) or instance.
+        damping: diagonal of R (the paper's 0.05).
+        iterations: maximum iterations (the paper's 15).
+        tol: stop early when max |dq| < tol (None: always run ``iterations``).
+        max_step: trust region, the largest joint change per iteration (rad; None: only
+            the joint limits). The linearisation of Gamma holds only near q: an
+            unbounded first step towards a far target moves joints by ~1 rad and can
+            jump across a whole collided region.
+    """
+
+    def __init__(self, robot: ICub | None = None, collision: CollisionStrategy | None = None,
+                 solver: str | QPSolver = "osqp", damping: float = 0.05,
+                 iterations: int = 15, tol: float | None = None,
+                 max_step: float | None = 0.15) -> None:
+        self.robot = robot or ICub()
+        self.kin = self.robot.floating
+        self.model, self.data = self.kin.model, self.kin.model.createData()
+        self.collision = collision or NoCollision()
+        self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        self.damping, self.iterations, self.tol = damping, iterations, tol
+        self.max_step = np.inf if max_step is None else float(max_step)
+        self._iq, self._iv = self.kin._iq, self.kin._iv
+        self._q_full = pin.neutral(self.model)
+        self._v_full = np.zeros(self.model.nv)
+        self.nv = len(self._iv)
+        self._lower, self._upper = self.robot.lower, self.robot.upper
+
+    # -- kinematics at the current configuration ---------------------------------------
+    def _update(self, qf: np.ndarray, need_com: bool) -> None:
+        pin.computeJointJacobians(self.model, self.data, qf)
+        pin.updateFramePlacements(self.model, self.data)
+        if need_com:
+            self._jcom = pin.jacobianCenterOfMass(self.model, self.data, qf, False)
+            self._com = self.data.com[0]
+
+    def frame_jacobian(self, frame: str) -> np.ndarray:
+        """Jacobian (6, 35) of ``frame`` at the last configuration (LOCAL_WORLD_ALIGNED)."""
+        fid = self.kin.frame_id(frame)
+        return pin.getFrameJacobian(self.model, self.data, fid,
+                                    pin.LOCAL_WORLD_ALIGNED)[:, self._iv]
+
+    def frame_placement(self, frame: str) -> pin.SE3:
+        return self.data.oMf[self.kin.frame_id(frame)]
+
+    def _task_rows(self, task: Task) -> tuple[np.ndarray, np.ndarray]:
+        if task.kind == "com":
+            return self._jcom[:, self._iv], task.target - self._com
+        placement = self.frame_placement(task.frame)
+        jac = self.frame_jacobian(task.frame)
+        if task.kind == "position":
+            return jac[:3], task.target - placement.translation
+        return jac[3:], pin.log3(task.target @ placement.rotation.T)
+
+    # -- solve ----------------------------------------------------------------------------
+    def check_configuration(self, q: object) -> np.ndarray:
+        """Validated floating-base configuration (36,); joints within limits."""
+        arr, single = as_batch(q, self.kin.nq)
+        if not single:
+            raise ValueError(f"q must be one configuration (36,), got {arr.shape}")
+        arr = arr[0].copy()
+        check_limits(arr[None, 7:], self._lower, self._upper, self.robot.joint_names)
+        norm = np.linalg.norm(arr[3:7])
+        if norm < 1e-9:
+            raise ValueError("q[3:7] is the base quaternion (x, y, z, w); it is zero")
+        arr[3:7] /= norm
+        return arr
+
+    def errors(self, q: object, tasks: Sequence[Task]) -> dict[str, float]:
+        """Norm of every task's error at ``q`` (m or rad)."""
+        qf = self._q_full
+        qf[self._iq] = self.check_configuration(q)
+        self._update(qf, any(t.kind == "com" for t in tasks))
+        return {t.name: float(np.linalg.norm(self._task_rows(t)[1])) for t in tasks}
+
+    def _plan(self, tasks: Sequence[Task]) -> _Plan:
+        frames = sorted({t.frame for t in tasks if t.frame})
+        slot = {f: i for i, f in enumerate(frames)}
+        rows, weights = [], []
+        for task in tasks:
+            if task.kind == "com":
+                rows.append(6 * len(frames) + np.arange(3))
+            else:
+                first = 6 * slot[task.frame] + (0 if task.kind == "position" else 3)
+                rows.append(first + np.arange(3))
+            weights.append(task.weight)
+        w = np.concatenate(weights)
+        hard = np.isinf(w)
+        kinds = {"position": 0, "orientation": 1, "com": 2}
+        specs = [(kinds[t.kind], self.kin.frame_id(t.frame) if t.frame else -1, t.target)
+                 for t in tasks]
+        rows = np.concatenate(rows)
+        return _Plan(frame_ids=[self.kin.frame_id(f) for f in frames], specs=specs,
+                     index=np.ix_(rows, self._iv), e=np.empty(len(rows)), hard=hard,
+                     soft_w=w[~hard], need_com=any(t.kind == "com" for t in tasks))
+
+    def _linearise(self, plan: _Plan, qf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All task rows (3T, 35) and errors (3T,) at ``qf``, in task order."""
+        model, data, lwa = self.model, self.data, pin.LOCAL_WORLD_ALIGNED
+        self._update(qf, plan.need_com)
+        blocks = [pin.getFrameJacobian(model, data, fid, lwa) for fid in plan.frame_ids]
+        if plan.need_com:
+            blocks.append(self._jcom)
+        J = np.vstack(blocks)[plan.index]
+        e = plan.e
+        oMf = data.oMf
+        for k, (kind, fid, target) in enumerate(plan.specs):
+            if kind == 0:
+                e[3 * k:3 * k + 3] = target - oMf[fid].translation
+            elif kind == 1:
+                e[3 * k:3 * k + 3] = pin.log3(target @ oMf[fid].rotation.T)
+            else:
+                e[3 * k:3 * k + 3] = target - self._com
+        return J, e
+
+    def solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
+        """Run the IK from ``q0`` (36,) towards ``tasks``; see :class:`IKResult`."""
+        q = self.check_configuration(q0)
+        plan = self._plan(tasks)
+        nv = self.nv
+        R = 2.0 * self.damping * np.eye(nv)
+        lower = np.full(nv, -BASE_BOUND)
+        upper = np.full(nv, BASE_BOUND)
+        failures: list[tuple[int, str]] = []
+        done = 0
+        start = time.perf_counter()
+        qf = self._q_full
+        soft, hard = ~plan.hard, plan.hard
+        for it in range(self.iterations):
+            qf[self._iq] = q
+            J, e = self._linearise(plan, qf)
+            terms = self.collision.terms(self, q[7:])
+            Js, es, ws = J[soft], e[soft], plan.soft_w
+            if terms.soft_J is not None:
+                Js = np.vstack([Js, terms.soft_J])
+                es = np.concatenate([es, terms.soft_e])
+                ws = np.concatenate([ws, terms.soft_w])
+            JtW = Js.T * ws
+            H = R + 2.0 * (JtW @ Js)
+            g = -2.0 * (JtW @ es)
+            lower[6:] = np.maximum(self._lower - q[7:], -self.max_step)
+            upper[6:] = np.minimum(self._upper - q[7:], self.max_step)
+            res = self.solver.solve(H, g, J[hard], e[hard], terms.C, terms.d, lower, upper)
+            if not res.ok:
+                failures.append((it, res.status))
+                break
+            dq = res.x
+            self._v_full[self._iv] = dq
+            q_new = pin.integrate(self.model, qf, self._v_full)[self._iq]
+            # Solver tolerances leave joints a hair outside their limits.
+            np.clip(q_new[7:], self._lower, self._upper, out=q_new[7:])
+            q = q_new
+            done += 1
+            if self.tol is not None and np.max(np.abs(dq)) < self.tol:
+                break
+        seconds = time.perf_counter() - start
+        return IKResult(q=q, iterations=done, failures=failures,
+                        errors=self.errors(q, tasks), seconds=seconds)
+
+
+@dataclass
+class _Plan:
+    """Tasks compiled to row indices into the stacked frame/CoM Jacobians."""
+
+    frame_ids: list[int]
+    specs: list[tuple[int, int, np.ndarray]]  # (kind code, frame id, target) per task
+    index: tuple[np.ndarray, np.ndarray]  # rows of the stacked Jacobians, velocity columns
+    e: np.ndarray  # error buffer (3T,)
+    hard: np.ndarray
+    soft_w: np.ndarray
+    need_com: bool

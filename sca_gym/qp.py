@@ -1,0 +1,181 @@
+"""Small dense quadratic programs behind one interface.
+
+Every solver here solves
+
+.. math::
+
+    \\min_x \\tfrac12 x^T H x + g^T x \\quad \\text{s.t.} \\quad
+    A_{eq} x = b_{eq}, \\quad C x \\le d, \\quad l \\le x \\le u,
+
+with dense numpy arrays. The IK (:mod:`sca_gym.ik`) and the safety filter
+(:class:`sca_gym.SafetyFilter`) call one solver per iteration or step with new matrix
+values but the same shapes, so each back end keeps its workspace between calls:
+
+* ``"osqp"``: OSQP (ADMM, sparse). The matrices are stored with a full (dense) sparsity
+  pattern so that new values go in with ``update(Px=..., Ax=...)`` instead of a new
+  setup; OSQP still re-factorises on every value change. Warm-started from the last x.
+* ``"daqp"``: DAQP, a dual active-set solver for small dense problems (the fastest here).
+* ``"proxsuite"``: ProxQP's dense back end, warm-started.
+
+A failed or infeasible solve returns ``QPResult(x=None, ok=False, status=...)``; callers
+decide the fallback (the IK and the filter keep the posture: ``dq = 0``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SOLVERS = ("daqp", "osqp", "proxsuite")
+
+
+@dataclass
+class QPResult:
+    """Outcome of one solve: ``x`` (n,) or None when ``ok`` is False."""
+
+    x: np.ndarray | None
+    ok: bool
+    status: str
+
+
+class QPSolver:
+    """Base class: ``solve(H, g, A_eq, b_eq, C, d, lower, upper)``; empty blocks may be
+    arrays with zero rows."""
+
+    name = "base"
+
+    def solve(self, H: np.ndarray, g: np.ndarray, A_eq: np.ndarray, b_eq: np.ndarray,
+              C: np.ndarray, d: np.ndarray, lower: np.ndarray, upper: np.ndarray
+              ) -> QPResult:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class DAQPSolver(QPSolver):
+    """DAQP: simple bounds first, then equalities (sense 5), then inequalities."""
+
+    name = "daqp"
+
+    def __init__(self, iter_limit: int = 1000) -> None:
+        import daqp
+
+        self._daqp = daqp
+        self.iter_limit = iter_limit
+        self._sense: np.ndarray | None = None
+
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
+        n, m_eq = H.shape[0], A_eq.shape[0]
+        A = np.vstack([A_eq, C])
+        bu = np.concatenate([upper, b_eq, d])
+        bl = np.concatenate([lower, b_eq, np.full(C.shape[0], -1e30)])
+        if self._sense is None or len(self._sense) != len(bu):
+            self._sense = np.zeros(len(bu), dtype=np.int32)
+            self._sense[n:n + m_eq] = 5
+        x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, self._sense,
+                                         iter_limit=self.iter_limit)
+        if flag != 1 or not np.all(np.isfinite(x)):
+            return QPResult(None, False, f"daqp exitflag {flag}")
+        return QPResult(np.asarray(x), True, "solved")
+
+
+class OSQPSolver(QPSolver):
+    """OSQP with a dense sparsity pattern, updated in place and warm-started."""
+
+    name = "osqp"
+
+    def __init__(self, eps: float = 1e-6, max_iter: int = 4000) -> None:
+        import osqp
+        from scipy import sparse
+
+        self._osqp, self._sparse = osqp, sparse
+        self.eps, self.max_iter = eps, max_iter
+        self._shape: tuple[int, int, int] | None = None
+        self._solver = None
+
+    def _stack(self, A_eq, C, n):
+        return np.vstack([A_eq, C, np.eye(n)])
+
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
+        n = H.shape[0]
+        A = self._stack(A_eq, C, n)
+        lo = np.concatenate([b_eq, np.full(C.shape[0], -np.inf), lower])
+        hi = np.concatenate([b_eq, d, upper])
+        # A tiny offset keeps every entry in the pattern even when a value is exactly 0.
+        H_up = np.triu(H)
+        shape = (n, A_eq.shape[0], C.shape[0])
+        if self._solver is None or shape != self._shape:
+            self._P_pattern = self._sparse.csc_matrix(np.triu(np.ones((n, n))))
+            self._A_pattern = self._sparse.csc_matrix(np.ones(A.shape))
+            P = self._P_pattern.copy()
+            P.data = H_up.T[np.triu(np.ones((n, n), bool)).T]
+            Am = self._A_pattern.copy()
+            Am.data = A.T.ravel()
+            self._solver = self._osqp.OSQP()
+            self._solver.setup(P, g, Am, lo, hi, verbose=False, eps_abs=self.eps,
+                               eps_rel=self.eps, max_iter=self.max_iter, polishing=True,
+                               warm_starting=True)
+            self._shape = shape
+            self._triu = np.triu(np.ones((n, n), bool)).T
+        else:
+            # CSC data is column-major: the transpose's row-major ravel.
+            self._solver.update(Px=H_up.T[self._triu], Ax=A.T.ravel(), q=g, l=lo, u=hi)
+        res = self._solver.solve(raise_error=False)
+        status = str(res.info.status)
+        if res.info.status_val not in (1, 2) or res.x is None or not np.all(
+                np.isfinite(res.x)):
+            return QPResult(None, False, f"osqp {status}")
+        return QPResult(np.asarray(res.x).copy(), True, status)
+
+
+class ProxsuiteSolver(QPSolver):
+    """ProxQP dense back end, rebuilt when the problem size changes, warm-started."""
+
+    name = "proxsuite"
+
+    def __init__(self, eps: float = 1e-7) -> None:
+        import proxsuite
+
+        self._proxsuite = proxsuite
+        self.eps = eps
+        self._qp = None
+        self._shape: tuple[int, int, int] | None = None
+
+    def _init(self, H, g, A_eq, b_eq, C_all, lo, hi, shape) -> None:
+        dense = self._proxsuite.proxqp.dense
+        self._qp = dense.QP(shape[0], shape[1], shape[2] + shape[0])
+        self._qp.settings.eps_abs = self.eps
+        self._qp.settings.initial_guess = (
+            self._proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+        self._qp.init(H, g, A_eq if shape[1] else None, b_eq if shape[1] else None, C_all,
+                      lo, hi)
+        self._shape = shape
+
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
+        n, m_eq, m_in = H.shape[0], A_eq.shape[0], C.shape[0]
+        C_all = np.vstack([C, np.eye(n)])
+        lo = np.concatenate([np.full(m_in, -1e20), lower])
+        hi = np.concatenate([d, upper])
+        solved = self._proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        if self._qp is None or self._shape != (n, m_eq, m_in):
+            self._init(H, g, A_eq, b_eq, C_all, lo, hi, (n, m_eq, m_in))
+        else:
+            self._qp.update(H, g, A_eq if m_eq else None, b_eq if m_eq else None, C_all,
+                            lo, hi)
+        self._qp.solve()
+        if self._qp.results.info.status != solved:
+            # A warm start from a distant problem can end in a false infeasibility
+            # verdict: retry once from scratch before reporting a failure.
+            self._init(H, g, A_eq, b_eq, C_all, lo, hi, (n, m_eq, m_in))
+            self._qp.solve()
+        status = self._qp.results.info.status
+        if status != solved:
+            return QPResult(None, False, f"proxsuite {status}")
+        return QPResult(np.asarray(self._qp.results.x).copy(), True, "solved")
+
+
+def make_solver(name: str = "osqp") -> QPSolver:
+    """A fresh solver by name: one of :data:`SOLVERS`."""
+    classes = {"daqp": DAQPSolver, "osqp": OSQPSolver, "proxsuite": ProxsuiteSolver}
+    if name not in classes:
+        raise ValueError(f"unknown QP solver '{name}'; choose one of {SOLVERS}")
+    return classes[name]()

@@ -1,0 +1,142 @@
+"""The QP IK of paper eq. (6): constraint form, QP back ends, pick-up boxes, fallback."""
+
+import numpy as np
+import pytest
+
+from sca_gym.benchmarks.ik import CONTACT
+from sca_gym.ik import (
+    HARD,
+    DifferentialIK,
+    LearnedCollision,
+    NoCollision,
+    RepulsionCollision,
+    collision_rows,
+    pickup,
+    position_task,
+)
+from sca_gym.qp import SOLVERS, make_solver
+
+
+def test_collision_rows_are_the_papers_linearised_barrier():
+    gamma = np.array([5.0, 0.5, 0.0, -0.3, -5.0])
+    grad = np.arange(5 * 29, dtype=float).reshape(5, 29)
+    C, d = collision_rows(gamma, grad)
+    np.testing.assert_array_equal(C, -grad)
+    np.testing.assert_allclose(d[:4], np.log(gamma[:4] + 1.0))
+    assert d[2] == 0.0  # on the boundary Gamma may not decrease to first order
+    assert d[4] == -1.0  # clipped where ln(Gamma + 1) is undefined
+    # Free side: the first-order Gamma after a step on the row stays >= 0.
+    assert np.all(gamma[:3] - np.log(gamma[:3] + 1.0) >= 0)
+    with pytest.raises(ValueError, match="gamma must be"):
+        collision_rows(gamma, grad[:3])
+
+
+def _random_qp(rng, n=35):
+    M = rng.normal(size=(40, n))
+    return (M.T @ M + 0.05 * np.eye(n), rng.normal(size=n), rng.normal(size=(14, n)),
+            0.1 * rng.normal(size=14), rng.normal(size=(10, n)), 0.1 * rng.normal(size=10),
+            -0.5 * np.ones(n), 0.5 * np.ones(n))
+
+
+def test_qp_back_ends_agree_and_report_infeasible_problems():
+    rng = np.random.default_rng(0)
+    problems = [_random_qp(rng) for _ in range(2)]
+    xs = {}
+    for name in SOLVERS:
+        solver = make_solver(name)
+        xs[name] = [solver.solve(*p).x for p in problems]  # second call: update in place
+    for name in SOLVERS[1:]:
+        for a, b in zip(xs["daqp"], xs[name], strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-4)
+    H, g, A, b, C, d, lo, hi = problems[0]
+    x0 = np.zeros(35)
+    x0[0] = 1.0
+    infeasible = (H, g, np.vstack([x0, x0]), np.array([0.0, 1.0]), C, d, lo, hi)
+    for name in SOLVERS:
+        res = make_solver(name).solve(*infeasible)
+        assert not res.ok and res.x is None, name
+    with pytest.raises(ValueError, match="unknown QP solver"):
+        make_solver("cvxgen")
+
+
+def test_osqp_workspace_is_updated_not_rebuilt():
+    rng = np.random.default_rng(1)
+    solver = make_solver("osqp")
+    solver.solve(*_random_qp(rng))
+    workspace = solver._solver
+    solver.solve(*_random_qp(rng))
+    assert solver._solver is workspace
+
+
+@pytest.fixture(scope="module")
+def standing(robot):
+    return pickup.standing_configuration(robot)
+
+
+def test_learned_sca_avoids_the_collisions_of_no_sca(robot, checker, boundary, standing):
+    """On fixed boxes the plain IK self-collides; with the learned rows it does not, the
+    feet stay within 1 mm and every joint within its limits."""
+    plain = DifferentialIK(robot, NoCollision(), solver="daqp")
+    learned = DifferentialIK(robot, LearnedCollision(boundary), solver="daqp")
+    for box in pickup.sample_boxes(3, seed=0):
+        tasks = pickup.pickup_tasks(robot, standing, box)
+        r_plain, r_learned = plain.solve(standing, tasks), learned.solve(standing, tasks)
+        assert r_plain.ok and r_learned.ok and r_learned.iterations == 15
+        assert checker.in_collision(r_plain.joints, CONTACT)
+        assert not checker.in_collision(r_learned.joints, CONTACT)
+        for foot in pickup.FEET:
+            assert r_learned.errors[f"{foot}_position"] < 1e-3
+        assert np.all(r_learned.joints >= robot.lower) and np.all(r_learned.joints <= robot.upper)
+        assert pickup.hand_error(r_learned.errors) < 0.25
+
+
+def test_back_ends_give_the_same_ik_solution(robot, boundary, standing):
+    tasks = pickup.pickup_tasks(robot, standing, [0.15, -0.1, 0.1])
+    finals = [DifferentialIK(robot, LearnedCollision(boundary), solver=s).solve(
+        standing, tasks).q for s in SOLVERS]
+    for q in finals[1:]:
+        np.testing.assert_allclose(q, finals[0], atol=1e-3)
+
+
+def test_infeasible_qp_falls_back_to_the_given_posture(robot, standing):
+    # Both feet pinned (hard) 2 m apart: no step satisfies the equalities.
+    feet = [position_task("l_sole", [0.0, 1.0, 0.0], HARD),
+            position_task("r_sole", [0.0, -1.0, 0.0], HARD)]
+    result = DifferentialIK(robot, solver="daqp").solve(standing, feet)
+    assert not result.ok and result.iterations == 0
+    assert result.failures[0][0] == 0 and "daqp" in result.failures[0][1]
+    np.testing.assert_array_equal(result.q, standing)
+
+
+def test_repulsion_baseline_pushes_closest_points_apart(robot, standing):
+    """Eq. (7): the rows are (J_p1 - J_p2) with target s v_rep, v_rep a unit vector, and
+    the point Jacobian matches finite differences of a point fixed on a link."""
+    strategy = RepulsionCollision(robot)
+    ik = DifferentialIK(robot, strategy, solver="daqp")
+    q = standing.copy()
+    q[7:] = robot.zero()  # hands sink into the hips: several submodels are close
+    ik.errors(q, [])  # updates the kinematics at q
+    terms = strategy.terms(ik, q[7:])
+    k = len(strategy.last_distances)
+    assert k >= 2 and terms.soft_J.shape == (3 * k, 35)
+    np.testing.assert_allclose(np.linalg.norm(terms.soft_e.reshape(k, 3), axis=1),
+                               strategy.scale)
+    point = ik.frame_placement("l_forearm").act(np.array([0.01, 0.02, 0.03]))
+    J = strategy._point_jacobian(ik, "l_forearm", point)
+    v = np.zeros(35)
+    v[6 + robot.index("l_elbow")] = 1e-6
+    v[6 + robot.index("torso_pitch")] = -2e-6
+    q2 = robot.floating.integrate(q, v)
+    ik.errors(q2, [])
+    moved = ik.frame_placement("l_forearm").act(np.array([0.01, 0.02, 0.03]))
+    np.testing.assert_allclose(moved - point, J @ v, atol=1e-10)
+
+
+def test_bad_configurations_are_refused(robot, standing):
+    ik = DifferentialIK(robot)
+    with pytest.raises(ValueError, match=r"\(36,\)"):
+        ik.solve(standing[7:], [])
+    bad = standing.copy()
+    bad[7 + robot.index("l_elbow")] = 5.0
+    with pytest.raises(ValueError, match="l_elbow"):
+        ik.solve(bad, [])
