@@ -9,6 +9,7 @@ from .joints import JOINT_GROUPS, JOINT_NAMES
 from .labels import COLLIDED, NEAR
 from .mesh_checker import MeshChecker
 from .robot import ICub
+from .safety_filter import SafetyFilter
 from .submodels import SUBMODELS, Submodel, submodel
 
 __all__ = [
@@ -19,8 +20,11 @@ __all__ = [
     "JOINT_NAMES",
     "MeshChecker",
     "NEAR",
+    "SafetyFilter",
     "SUBMODELS",
     "Submodel",
     "submodel",
 ]
 __version__ = "0.1.0"
+
+from . import envs as _envs  # noqa: E402,F401  (registers the Gymnasium environments)

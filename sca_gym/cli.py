@@ -232,6 +232,15 @@ def cmd_bench_ik(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_env(args: argparse.Namespace) -> int:
+    from .benchmarks.env import run
+
+    run(episodes=args.episodes, seed=args.seed, timing_episodes=args.timing_episodes,
+        margin=args.gamma_margin, models=args.models, model_margin=args.margin,
+        out=args.out, plot=args.plot, progress=not args.quiet)
+    return 0
+
+
 def pickup_range(values: list[float] | None):
     from .ik.pickup import BOX_RANGE
 
@@ -430,6 +439,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pictures", help="folder for the posture pictures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench_ik)
+
+    p = bench.add_parser("env", help="safety filter on a random policy in the reach envs")
+    p.add_argument("--episodes", type=int, default=100, help="episodes per env and run")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timing-episodes", type=int, default=5,
+                   help="episodes on which the other QP back ends are timed")
+    p.add_argument("--models", default="icub_v2_5", help="shipped model set or folder")
+    p.add_argument("--margin", default="1cm", help="model set margin (1cm or 3cm)")
+    p.add_argument("--gamma-margin", type=float, default=0.0,
+                   help="the filter keeps Gamma >= this")
+    p.add_argument("--out", help="write the results as JSON here")
+    p.add_argument("--plot", help="write a PNG chart here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_bench_env)
 
     p = sub.add_parser("render-posture", help="PNG of a posture, collided links in red")
     p.add_argument("--posture", default="zero",

@@ -112,7 +112,7 @@ class OSQPSolver(QPSolver):
             Am.data = A.T.ravel()
             self._solver = self._osqp.OSQP()
             self._solver.setup(P, g, Am, lo, hi, verbose=False, eps_abs=self.eps,
-                               eps_rel=self.eps, max_iter=self.max_iter, polishing=True,
+                               eps_rel=self.eps, max_iter=self.max_iter, polishing=False,
                                warm_starting=True)
             self._shape = shape
             self._triu = np.triu(np.ones((n, n), bool)).T

@@ -1,0 +1,24 @@
+"""The reaching environments ready-wrapped in the learned :class:`SafetyFilter`."""
+
+from __future__ import annotations
+
+from sca_gym.safety_filter import SafetyFilter
+
+from .core import ICubReachBimanualEnv, ICubReachEnv
+
+
+def _filter_kwargs(kwargs: dict) -> dict:
+    return {k: kwargs.pop(k) for k in ("boundary", "solver", "margin") if k in kwargs}
+
+
+def make_reach_safe(**kwargs) -> SafetyFilter:
+    """``ICubReachEnv(**kwargs)`` behind the filter (``boundary``, ``solver``, ``margin``
+    go to the filter)."""
+    filt = _filter_kwargs(kwargs)
+    return SafetyFilter(ICubReachEnv(**kwargs), **filt)
+
+
+def make_bimanual_safe(**kwargs) -> SafetyFilter:
+    """``ICubReachBimanualEnv(**kwargs)`` behind the filter."""
+    filt = _filter_kwargs(kwargs)
+    return SafetyFilter(ICubReachBimanualEnv(**kwargs), **filt)

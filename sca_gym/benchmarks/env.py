@@ -1,0 +1,141 @@
+"""``sca-gym bench env``: what the safety filter does to a random policy, and its cost.
+
+For each reaching env, ``episodes`` episodes of a uniform random policy run twice with
+the same seeds (env and actions): unfiltered, and behind :class:`SafetyFilter`. Per
+run: self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
+episodes with any collision, filter fallbacks, env steps per second. The filter's own
+time per step is measured for every QP back end on the same postures and actions
+(``timing_episodes`` episodes each). Outputs: table, JSON, PNG.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from ..boundary import Boundary
+from ..io import write_json
+from ..qp import SOLVERS
+from ..safety_filter import SafetyFilter
+
+ENVS = ("sca_gym/ICubReach-v0", "sca_gym/ICubReachBimanual-v0")
+
+
+def _episodes(env, episodes: int, seed: int, filt: SafetyFilter | None, progress: bool,
+              desc: str) -> dict:
+    steps_with_cost, any_cost, fallbacks, modified, steps = [], [], 0, 0, 0
+    filter_s = []
+    start = time.perf_counter()
+    for ep in tqdm(range(episodes), desc=desc, unit="episode", disable=not progress,
+                   leave=False):
+        env.reset(seed=seed + ep)
+        rng = np.random.default_rng(seed + ep)
+        cost, done = 0, False
+        while not done:
+            action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
+            if filt is not None:
+                t = time.perf_counter()
+                action = filt.action(action)
+                filter_s.append(time.perf_counter() - t)
+                fallbacks += filt.last_info["status"] != "ok"
+                modified += filt.last_info["modified"]
+            _, _, terminated, truncated, info = env.step(action)
+            cost += info["cost"] > 0
+            steps += 1
+            done = terminated or truncated
+        steps_with_cost.append(cost)
+        any_cost.append(cost > 0)
+    seconds = time.perf_counter() - start
+    out = {"episodes": episodes, "steps": steps,
+           "collision_steps_per_episode": float(np.mean(steps_with_cost)),
+           "episodes_with_collision": float(np.mean(any_cost)),
+           "steps_per_s": steps / seconds}
+    if filt is not None:
+        out.update(fallbacks=int(fallbacks), modified_share=modified / steps,
+                   filter_median_ms=float(np.median(filter_s) * 1e3))
+    return out
+
+
+def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
+        margin: float = 0.0, models: str = "icub_v2_5", model_margin: str = "1cm",
+        out: str | None = None, plot: str | None = None, progress: bool = True) -> dict:
+    """Run the benchmark; returns the report (also written to ``out`` as JSON)."""
+    boundary = Boundary.load(models, model_margin, backend="numba")
+    boundary.gamma_and_grad(boundary.robot.zero())  # compile outside the timings
+    report = {"benchmark": "safety filter on a random policy", "episodes": episodes,
+              "seed": seed, "models": f"{models}/nn-{model_margin}", "gamma_margin": margin,
+              "envs": {}}
+    for env_id in ENVS:
+        env = gym.make(env_id).unwrapped  # TimeLimit re-added below, same for both runs
+        env = gym.wrappers.TimeLimit(env, gym.spec(env_id).max_episode_steps)
+        row = {"unfiltered": _episodes(env, episodes, seed, None, progress, "unfiltered")}
+        filt = SafetyFilter(env, boundary, solver="daqp", margin=margin)
+        row["filtered"] = _episodes(env, episodes, seed, filt, progress, "filtered")
+        row["filter_ms"] = {"daqp": row["filtered"]["filter_median_ms"]}
+        for name in SOLVERS:
+            if name == "daqp":
+                continue
+            other = SafetyFilter(env, boundary, solver=name, margin=margin)
+            row["filter_ms"][name] = _episodes(env, timing_episodes, seed, other, False,
+                                               name)["filter_median_ms"]
+        u, f = row["unfiltered"], row["filtered"]
+        # None when the filtered run had no collision step at all (ratio unbounded)
+        row["collision_step_ratio"] = (u["collision_steps_per_episode"]
+                                       / f["collision_steps_per_episode"]
+                                       if f["collision_steps_per_episode"] > 0 else None)
+        report["envs"][env_id] = row
+        env.close()
+    print_table(report)
+    if out:
+        write_json(report, out)
+    if plot:
+        _plot(report, plot)
+    return report
+
+
+def print_table(report: dict) -> None:
+    print(f"\nSafety filter, random policy, {report['episodes']} episodes per env "
+          f"(collisions: PyBullet self-contacts)")
+    print(f"{'env':<32}{'run':<12}{'coll. steps/ep':>15}{'eps w/ coll.':>14}"
+          f"{'steps/s':>10}{'fallbacks':>11}")
+    for env_id, row in report["envs"].items():
+        for run_name in ("unfiltered", "filtered"):
+            r = row[run_name]
+            print(f"{env_id:<32}{run_name:<12}{r['collision_steps_per_episode']:>15.3f}"
+                  f"{100 * r['episodes_with_collision']:>13.1f}%{r['steps_per_s']:>10.0f}"
+                  f"{r.get('fallbacks', ''):>11}")
+        ms = ", ".join(f"{k} {v:.3f} ms" for k, v in row["filter_ms"].items())
+        ratio = row["collision_step_ratio"]
+        fewer = (f"{ratio:.1f}x fewer collision steps" if ratio is not None
+                 else "no collision step with the filter")
+        print(f"{'':<32}filter per step (median): {ms}; {fewer}")
+
+
+def _plot(report: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = list(report["envs"])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    x = np.arange(len(envs))
+    for k, (key, label) in enumerate((("collision_steps_per_episode",
+                                       "self-collision steps per episode"),
+                                      ("episodes_with_collision",
+                                       "share of episodes with a collision"))):
+        for j, run_name in enumerate(("unfiltered", "filtered")):
+            axes[k].bar(x + (j - 0.5) * 0.4, [report["envs"][e][run_name][key] for e in envs],
+                        0.4, label=run_name)
+        axes[k].set_xticks(x, [e.split("/")[1] for e in envs], fontsize=8)
+        axes[k].set_title(label, fontsize=10)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Random policy, {report['episodes']} episodes per env", fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,95 @@
+"""``SafetyFilter``: a Gymnasium action wrapper that keeps the robot out of
+self-collision with the learned boundary.
+
+Each step, with the agent's joint step ``u = a * scale`` on the active joints J, it
+solves
+
+.. math::
+
+    \\min_{\\Delta q} \\|\\Delta q - u\\|^2 \\quad\\text{s.t.}\\quad
+    \\max(q^- - q, -s) \\le \\Delta q \\le \\min(q^+ - q, s),\\quad
+    -\\nabla_J\\Gamma_i(q)\\,\\Delta q \\le \\ln(\\Gamma_i(q) - m + 1),\\; i = 1..10
+
+(:func:`sca_gym.constraints.collision_rows`; s = ``scale``, the action's own bound, and
+m = ``margin``) and passes ``dq / scale`` on. The joints outside J are not moved by the
+env, so their gradient columns drop out. If the QP fails or is infeasible, the filter
+stops the robot (dq = 0, safe from a free posture) and says so.
+
+The wrapped env must expose, on ``env.unwrapped``, ``posture()`` (29,) rad,
+``active_joints`` (indices into the 29) and ``action_scale`` (rad per unit action), as
+the sca-gym envs do.
+
+``info["filter"]``: ``modified`` (the action changed by more than 1e-6), ``change``
+(|dq - u|, rad), ``min_gamma`` (before the step), ``status`` ("ok", "fallback").
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from .boundary import Boundary
+from .constraints import collision_rows
+from .qp import QPSolver, make_solver
+
+
+class SafetyFilter(gym.ActionWrapper):
+    """Project the agent's action onto the learned self-collision-free set.
+
+    Args:
+        env: an env exposing ``posture``, ``active_joints``, ``action_scale``.
+        boundary: the learned Gamma; default ``Boundary.load()`` (shipped, 1 cm).
+        solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
+        margin: keep Gamma >= margin instead of >= 0.
+    """
+
+    def __init__(self, env: gym.Env, boundary: Boundary | None = None,
+                 solver: str | QPSolver = "daqp", margin: float = 0.0) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        for name in ("posture", "active_joints", "action_scale"):
+            if not hasattr(base, name):
+                raise TypeError(f"SafetyFilter needs env.unwrapped.{name} (the robot "
+                                f"posture it filters); {type(base).__name__} has none")
+        self.boundary = boundary or Boundary.load()
+        self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        self.margin = float(margin)
+        self._joints = np.asarray(base.active_joints)
+        n = len(self._joints)
+        self._H = 2.0 * np.eye(n)
+        self._no_eq = (np.zeros((0, n)), np.zeros(0))
+        self.last_info: dict = {}
+
+    def action(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got "
+                             f"{a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action contains NaN or inf: the safety filter cannot "
+                             "project it; check the policy's output")
+        base = self.env.unwrapped
+        scale = float(base.action_scale)
+        q = base.posture()
+        lower, upper = self.boundary.robot.lower, self.boundary.robot.upper
+        u = np.clip(a, -1.0, 1.0) * scale
+        J = self._joints
+        gamma, grad = self.boundary._single.single(np.asarray(q, self.boundary.dtype), True)
+        C, d = collision_rows(gamma - self.margin, grad[:, J])
+        lo = np.maximum(lower[J] - q[J], -scale)
+        hi = np.minimum(upper[J] - q[J], scale)
+        res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
+        if res.ok:
+            dq, status = res.x, "ok"
+        else:
+            dq, status = np.zeros_like(u), "fallback"
+        change = float(np.linalg.norm(dq - u))
+        self.last_info = {"modified": change > 1e-6, "change": change,
+                          "min_gamma": float(gamma.min()), "status": status,
+                          "solver_status": res.status}
+        return np.clip(dq / scale, -1.0, 1.0).astype(self.action_space.dtype)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        info["filter"] = dict(self.last_info)
+        return obs, reward, terminated, truncated, info

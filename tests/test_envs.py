@@ -1,0 +1,118 @@
+"""Gymnasium reaching envs in PyBullet and the learned SafetyFilter."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from sca_gym.envs import ENVS
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import sca_gym
+from sca_gym.postures import posture
+
+
+def test_envs_are_registered_on_import():
+    for env_id in ENVS:
+        assert env_id in gym.registry
+    assert gym.spec("sca_gym/ICubReach-v0").max_episode_steps == 100
+
+
+@pytest.mark.parametrize("env_id", ["sca_gym/ICubReach-v0", "sca_gym/ICubReachBimanualSafe-v0"])
+def test_gymnasium_and_sb3_env_checkers_pass(env_id):
+    env = gym.make(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "human" runs headless here: no display
+        check_env(env.unwrapped if env_id.endswith("Reach-v0") else env)
+    sb3_check_env(env)
+    env.close()
+
+
+def test_spaces_and_seeding():
+    env = gym.make("sca_gym/ICubReachBimanual-v0")
+    assert env.action_space.dtype == np.float32 and env.action_space.shape == (17,)
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    runs = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=3)
+        trace = [obs]
+        for a in np.random.default_rng(0).uniform(-1, 1, (5, 17)).astype(np.float32):
+            trace.append(env.step(a)[0])
+        runs.append(np.array(trace))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert env.observation_space.contains(runs[0][-1])
+    env.close()
+
+
+def _put(env, name):
+    base = env.unwrapped
+    base.robot.reset(posture(name, base.robot.model))
+
+
+def test_cost_and_collided_links_come_from_pybullet_contacts():
+    env = gym.make("sca_gym/ICubReach-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(17, dtype=np.float32))
+    assert info["cost"] == 0.0 and info["collided_links"] == []
+    _put(env, "hands_crossed")
+    _, _, _, _, info = env.step(np.zeros(17, dtype=np.float32))
+    assert info["cost"] == 1.0
+    touched = {n for pair in info["collided_links"] for n in pair}
+    assert touched & {"l_hand", "r_hand", "l_forearm", "r_forearm"}
+    frame = env.render()
+    red = (frame[..., 0] > 200) & (frame[..., 1] < 60) & (frame[..., 2] < 60)
+    assert red.sum() > 50  # collided links drawn red
+    env.close()
+
+
+def _towards(env, goal):
+    """Action moving the active joints straight at ``goal`` (full speed)."""
+    base = env.unwrapped
+    j = base.active_joints
+    return np.clip((goal[j] - base.posture()[j]) / base.action_scale, -1, 1).astype(
+        np.float32)
+
+
+def test_filter_keeps_the_robot_out_of_the_collision_it_is_driven_into(boundary):
+    """Driven straight at the hands-crossed collision. The arm-arm network (SM1) is the
+    least accurate one at 1 cm, so the filter keeps Gamma >= 3 here (see README)."""
+    goal = posture("hands_crossed", boundary.robot)
+    plain = gym.make("sca_gym/ICubReach-v0")
+    safe = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary, margin=3.0)
+    for env in (plain, safe):
+        env.reset(seed=0)
+    plain_cost = safe_cost = 0.0
+    for _ in range(60):
+        plain_cost += plain.step(_towards(plain, goal))[4]["cost"]
+        _, _, _, _, info = safe.step(_towards(safe, goal))
+        safe_cost += info["cost"]
+        assert info["filter"]["status"] == "ok"
+    assert plain_cost > 10 and safe_cost == 0
+    assert info["filter"]["modified"] and info["filter"]["change"] > 0
+    assert boundary.min_gamma(safe.unwrapped.posture()) > 2.5
+
+
+def test_filter_stops_the_robot_when_its_qp_is_infeasible(boundary):
+    env = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0", max_step=1e-3), boundary)
+    env.reset(seed=0)
+    _put(env, "hands_crossed")  # in collision: no 1 mrad step raises Gamma by 1
+    before = env.unwrapped.posture()
+    _, _, _, _, info = env.step(np.ones(17, dtype=np.float32))
+    assert info["filter"]["status"] == "fallback"
+    np.testing.assert_array_equal(env.unwrapped.posture(), before)
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.full(17, np.nan, dtype=np.float32))
+    with pytest.raises(TypeError, match="posture"):
+        sca_gym.SafetyFilter(gym.make("CartPole-v1"), boundary)
+
+
+def test_sb3_ppo_trains_on_the_safe_env():
+    from stable_baselines3 import PPO
+
+    env = gym.make("sca_gym/ICubReachSafe-v0")
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=128)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert env.action_space.contains(action)
+    env.close()
