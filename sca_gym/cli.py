@@ -241,6 +241,29 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plan_queries(args: argparse.Namespace) -> int:
+    from .planners.queries import generate_queries, save_queries
+
+    counts = dict(zip(("arms", "upper_body", "whole_body"), args.counts, strict=True))
+    data = generate_queries(_robot(args), counts, seed=args.seed,
+                            min_blocked=args.min_blocked, progress=not args.quiet)
+    save_queries(data, args.out)
+    for q in data["queries"]:
+        print(f"{q['name']:<14} straight line blocked {100 * q['straight_line_blocked']:5.1f} %"
+              f"  ({q['draws']} draws)")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_bench_plan(args: argparse.Namespace) -> int:
+    from .benchmarks.plan import run
+
+    run(_robot(args), runs=args.runs, time_limit=args.time, mesh_time_limit=args.mesh_time,
+        queries=args.queries, names=args.query, seed=args.seed, resolution=args.resolution,
+        out_dir=args.out_dir, progress=not args.quiet)
+    return 0
+
+
 def pickup_range(values: list[float] | None):
     from .ik.pickup import BOX_RANGE
 
@@ -453,6 +476,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write a PNG chart here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench_env)
+
+    p = bench.add_parser("plan", help="OMPL planners: learned checker vs exact meshes")
+    p.add_argument("--runs", type=int, default=3, help="runs per planner and query")
+    p.add_argument("--time", type=float, default=10.0, help="budget per run, learned (s)")
+    p.add_argument("--mesh-time", type=float, default=30.0, help="budget per run, mesh (s)")
+    p.add_argument("--queries", help="queries JSON (default: the committed ones)")
+    p.add_argument("--query", nargs="*", help="only these query names")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resolution", type=float, default=0.01,
+                   help="path verification step (rad)")
+    p.add_argument("--out-dir", default="bench_results/plan")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_bench_plan)
+
+    p = sub.add_parser("plan-queries", help="generate the planning benchmark's hard queries")
+    p.add_argument("--counts", type=int, nargs=3, default=[4, 2, 2],
+                   metavar=("ARMS", "UPPER", "WHOLE"), help="queries per preset")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--min-blocked", type=float, default=0.1,
+                   help="least share of the straight line in collision")
+    p.add_argument("--out", default="models/icub_v2_5/plan_queries.json")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_plan_queries)
 
     p = sub.add_parser("render-posture", help="PNG of a posture, collided links in red")
     p.add_argument("--posture", default="zero",

@@ -74,7 +74,8 @@ class SafetyFilter(gym.ActionWrapper):
         lower, upper = self.boundary.robot.lower, self.boundary.robot.upper
         u = np.clip(a, -1.0, 1.0) * scale
         J = self._joints
-        gamma, grad = self.boundary._single.single(np.asarray(q, self.boundary.dtype), True)
+        gamma, grad = self.boundary.gamma_and_grad_unchecked(
+            np.asarray(q, self.boundary.dtype), True)
         C, d = collision_rows(gamma - self.margin, grad[:, J])
         lo = np.maximum(lower[J] - q[J], -scale)
         hi = np.minimum(upper[J] - q[J], scale)

@@ -83,7 +83,7 @@ class LearnedCollision(CollisionStrategy):
 
     def terms(self, ik, joints):
         # The IK hands over validated joints: skip Boundary's input checks (~10 us).
-        gamma, grad = self.boundary._single.single(
+        gamma, grad = self.boundary.gamma_and_grad_unchecked(
             np.asarray(joints, dtype=self.boundary.dtype), True)
         C_joints, d = collision_rows(gamma - self.margin, grad, self.floor)
         if self._C is None or self._C.shape != (len(d), ik.nv):

@@ -1,0 +1,147 @@
+"""Lipschitz bounds of the learned Gamma and a motion validator that certifies segments.
+
+Along a segment q(t) = q1 + t (q2 - q1), t in [0, 1], of length D (rad), each network's
+Gamma_k changes at most as fast as its Lipschitz bound along the direction u:
+
+.. math::
+
+    |\\tfrac{d}{ds}\\Gamma_k| = |w^T D_3 W_3 D_2 W_2 D_1 W_1 u|
+        \\le |w|^T s_3 \\odot |W_3| (s_2 \\odot |W_2| (s_1 \\odot |W_1 u|)) = L_k(B, u),
+
+where D_i = diag(tanh') of layer i and s_i bounds tanh' over a box B of postures
+(interval propagation of the pre-activations through the weights; s_i = 1 gives the
+global bound :func:`global_lipschitz`, computed from the weights alone). If Gamma_k at
+the midpoint of a piece of length l exceeds the margin by more than L_k l / 2 for every
+k, no posture of the piece is collided for the networks: the piece is certified free
+without looking inside it. Pieces that are not certified are bisected; a piece shorter
+than ``min_length`` that still cannot be certified counts as in collision (never
+optimistic). This needs far fewer evaluations than a fixed-resolution check on long
+free segments, and it never lets a network-collided posture through.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ompl import base as ob
+
+from sca_gym.boundary.fused import FusedWeights
+
+
+def global_lipschitz(weights: FusedWeights, joints: np.ndarray | None = None) -> np.ndarray:
+    """Lipschitz constants (K,) of every Gamma_k with respect to q in radians (Euclidean
+    norm over ``joints``, default all): the product of the layers' spectral norms."""
+    w1 = weights.w1 if joints is None else weights.w1[:, :, joints]
+    return np.array([np.linalg.norm(weights.w[k]) * np.linalg.norm(weights.w3[k], 2)
+                     * np.linalg.norm(weights.w2[k], 2) * np.linalg.norm(w1[k], 2)
+                     for k in range(len(weights.b))])
+
+
+def _tanh_slope_bound(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """max of tanh'(z) = 1 - tanh(z)^2 over [center - radius, center + radius]."""
+    nearest = np.maximum(np.abs(center) - radius, 0.0)
+    return 1.0 - np.tanh(nearest) ** 2
+
+
+def _interval(center, radius):
+    lo, hi = np.tanh(center - radius), np.tanh(center + radius)
+    return 0.5 * (hi + lo), 0.5 * (hi - lo)
+
+
+class BoxLipschitz:
+    """Directional Lipschitz bounds of all K networks over boxes of postures."""
+
+    def __init__(self, weights: FusedWeights) -> None:
+        self.w = weights
+        self.abs1 = np.abs(weights.w1)
+        self.abs2 = np.abs(weights.w2)
+        self.abs3 = np.abs(weights.w3)
+        self.absw = np.abs(weights.w)
+        self.evaluations = 0
+
+    def __call__(self, lo: np.ndarray, hi: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """L_k(B, u) (K,) for the box ``lo <= q <= hi`` (29,) and unit direction ``u``."""
+        self.evaluations += 1
+        w = self.w
+        c, r = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        z1c = w.w1 @ c + w.b1
+        z1r = self.abs1 @ r
+        s1 = _tanh_slope_bound(z1c, z1r)
+        h1c, h1r = _interval(z1c, z1r)
+        z2c = np.einsum("kij,kj->ki", w.w2, h1c) + w.b2
+        z2r = np.einsum("kij,kj->ki", self.abs2, h1r)
+        s2 = _tanh_slope_bound(z2c, z2r)
+        h2c, h2r = _interval(z2c, z2r)
+        z3c = np.einsum("kij,kj->ki", w.w3, h2c) + w.b3
+        z3r = np.einsum("kij,kj->ki", self.abs3, h2r)
+        s3 = _tanh_slope_bound(z3c, z3r)
+        v = s1 * np.abs(w.w1 @ u)
+        v = s2 * np.einsum("kij,kj->ki", self.abs2, v)
+        v = s3 * np.einsum("kij,kj->ki", self.abs3, v)
+        return np.einsum("ki,ki->k", self.absw, v)
+
+
+class SegmentCertifier:
+    """Certify segments free for the learned checker (see the module docs).
+
+    Args:
+        validity: a :class:`~sca_gym.planners.validity.LearnedValidity`.
+        min_length: pieces shorter than this (rad) that are not certified count as
+            collided.
+    """
+
+    def __init__(self, validity, min_length: float = 1e-3) -> None:
+        self.validity = validity
+        self.bound = BoxLipschitz(validity.boundary.weights)
+        self.min_length = min_length
+        self.gamma_evaluations = 0
+        self.segments = 0
+        # what a fixed-resolution check at the problem's resolution would have evaluated
+        self.discrete_evaluations = 0
+        self.certified: list[tuple[np.ndarray, np.ndarray]] | None = None  # for tests
+
+    def segment_valid(self, x1: np.ndarray, x2: np.ndarray) -> bool:
+        """True when the network calls no posture of the segment collided (x1 is taken
+        as already checked, as OMPL's motion validators do)."""
+        self.segments += 1
+        problem = self.validity.problem
+        q1, q2 = problem.full(x1), problem.full(x2)
+        delta = q2 - q1
+        length = float(np.linalg.norm(delta))
+        if length == 0.0:
+            return self.validity.valid(x1)
+        u = delta / length
+        step = problem.resolution * problem.max_extent
+        self.discrete_evaluations += max(int(np.ceil(length / step)), 1)
+        margin, rows = self.validity.margin, self.validity.rows
+        stack = [(0.0, 1.0)]
+        while stack:
+            a, b = stack.pop()
+            qa, qb = q1 + a * delta, q1 + b * delta
+            gamma = self.validity.gamma_q(0.5 * (qa + qb))
+            self.gamma_evaluations += 1
+            if gamma.min() <= margin:
+                return False
+            piece = (b - a) * length
+            lipschitz = self.bound(np.minimum(qa, qb), np.maximum(qa, qb), u)[rows]
+            if np.all(gamma - 0.5 * piece * lipschitz > margin):
+                if self.certified is not None:
+                    self.certified.append((qa, qb))
+                continue
+            if piece < self.min_length:
+                return False
+            m = 0.5 * (a + b)
+            stack += [(m, b), (a, m)]
+        return True
+
+
+class LipschitzMotionValidator(ob.MotionValidator):
+    """OMPL motion validator on :class:`SegmentCertifier`."""
+
+    def __init__(self, si: ob.SpaceInformation, validity) -> None:
+        super().__init__(si)
+        self.validity = validity
+        self.certifier = validity.certifier
+
+    def checkMotion(self, s1, s2) -> bool:
+        problem = self.validity.problem
+        return self.certifier.segment_valid(problem.to_array(s1), problem.to_array(s2))

@@ -1,0 +1,123 @@
+"""One call from a query to a path: build the set-up, pick the planner, solve."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from .rrt_connect import GuidedRRTConnect
+from .sampling import GradientGuidedSampler, GradientValidStateSampler
+from .validity import LearnedValidity
+
+#: OMPL planners that work here with these checkers, and ours.
+PLANNERS = ("RRTConnect", "RRT", "PRM", "PRMstar", "BITstar", "KPIECE1", "GuidedRRTConnect",
+            "PyRRTConnect")
+PRM_FAMILY = ("PRM", "PRMstar")
+
+
+@dataclass
+class PlanResult:
+    """Outcome of :func:`plan`: ``path`` (K, 29) rad or None, wall time, and counts."""
+
+    solved: bool
+    path: np.ndarray | None
+    seconds: float
+    planner: str
+    length: float
+    sampler_calls: int
+    state_checks: int
+
+
+def make_planner(name: str, si, problem, validity, start, goal,
+                 sampler: GradientGuidedSampler | None):
+    if name in ("GuidedRRTConnect", "PyRRTConnect"):
+        return GuidedRRTConnect(si, problem, validity, sampler, start, goal, name=name)
+    if name not in PLANNERS:
+        raise ValueError(f"unknown planner '{name}'; choose one of {PLANNERS}")
+    if name == "PRMstar":
+        return og.PRMstar(si)
+    return getattr(og, name)(si)
+
+
+def plan(problem, start, goal, validity=None, planner: str = "RRTConnect",
+         time_limit: float = 5.0, guided: bool = False, simplify: bool = True,
+         seed: int | None = None) -> PlanResult:
+    """Plan from ``start`` to ``goal`` (postures (29,) or planned-joint vectors).
+
+    Args:
+        problem: a :class:`~sca_gym.planners.problem.JointSpaceProblem`.
+        validity: :class:`LearnedValidity` (default) or :class:`MeshValidity`.
+        planner: a name of :data:`PLANNERS`. ``GuidedRRTConnect`` samples with the
+            gradient-guided sampler, ``PyRRTConnect`` is the same planner sampling
+            uniformly; for PRM/PRM*, ``guided`` installs the guided valid-state sampler.
+        time_limit: seconds.
+        simplify: shortcut the solution (OMPL's path simplifier).
+        seed: seeds our samplers; OMPL's own generator is seeded once per process with
+            :func:`seed_ompl`.
+
+    Raises:
+        ValueError: the start or goal is in collision for ``validity`` (before planning).
+    """
+    validity = validity or LearnedValidity(problem)
+    x_start, x_goal = problem.check_query(validity, start, goal)
+    ss = problem.simple_setup(validity)
+    si = ss.getSpaceInformation()
+    sampler = None
+    if planner == "GuidedRRTConnect" or guided:
+        sampler = GradientGuidedSampler(_learned(validity, problem), seed=seed)
+    elif planner == "PyRRTConnect":
+        sampler = GradientGuidedSampler(_learned(validity, problem), guided=False, seed=seed)
+    if planner in PRM_FAMILY and guided:
+        allocator = _allocator(sampler)
+        problem._keep.append(allocator)
+        si.setValidStateSamplerAllocator(allocator)
+    ss.setStartAndGoalStates(problem.to_state(x_start), problem.to_state(x_goal))
+    pl = make_planner(planner, si, problem, validity, x_start, x_goal, sampler)
+    problem._keep.append(pl)
+    ss.setPlanner(pl)
+    checks0 = validity.checks
+    t = time.perf_counter()
+    status = ss.solve(time_limit)
+    solved = bool(ss.haveExactSolutionPath())
+    if solved and simplify:
+        ss.simplifySolution(min(1.0, time_limit))
+    seconds = time.perf_counter() - t
+    path = problem.path_array(ss.getSolutionPath()) if solved else None
+    del status
+    return PlanResult(solved, path, seconds, planner,
+                      float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+                      if solved else float("nan"),
+                      sampler.calls if sampler else 0, validity.checks - checks0)
+
+
+_SEEDED: list[int] = []
+
+
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's random generator; OMPL allows this once per process, before any
+    sampling (later calls are ignored here instead of printing OMPL's error)."""
+    if not _SEEDED:
+        ou.RNG.setSeed(seed)
+        _SEEDED.append(seed)
+
+
+def _learned(validity, problem) -> LearnedValidity:
+    """The learned validity behind gradient sampling (a mesh run still samples with
+    Gamma's gradient but checks states with meshes)."""
+    return validity if isinstance(validity, LearnedValidity) else LearnedValidity(problem)
+
+
+def _allocator(sampler):
+    def allocate(si):
+        vss = GradientValidStateSampler(si, sampler)
+        sampler._keep = getattr(sampler, "_keep", []) + [vss]
+        return vss
+    return allocate
+
+
+__all__ = ["PLANNERS", "PlanResult", "make_planner", "ob", "plan", "seed_ompl"]

@@ -1,0 +1,145 @@
+"""State validity for OMPL: the learned Gamma or the exact meshes.
+
+Each checker has a numpy core (``valid(x)``, ``clearance(x)``, ``segment_valid``) used by
+our own code, and hands OMPL an ``ob.StateValidityChecker`` subclass:
+
+* :class:`LearnedValidity` -> :class:`LearnedValidityChecker`: a state is valid when
+  every Gamma_k of the submodels that the planned joints move exceeds ``margin``;
+  ``clearance`` = min_k Gamma_k - margin. Motions are checked by the certified
+  :class:`~sca_gym.planners.motion.LipschitzMotionValidator`.
+* :class:`MeshValidity` -> :class:`MeshValidityChecker`: valid when no checked link
+  pair of those submodels is closer than ``threshold`` (1 cm, the models' collided
+  threshold) by :class:`MeshChecker`; ``clearance`` = smallest mesh distance minus the
+  threshold. Motions: OMPL's discrete check at the problem's resolution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ompl import base as ob
+
+from sca_gym.boundary import Boundary
+from sca_gym.labels import COLLIDED
+from sca_gym.mesh_checker import MeshChecker
+
+from .motion import LipschitzMotionValidator, SegmentCertifier
+
+DEFAULT_MARGIN = 1.0  # Gamma units; see the README's planning section
+
+
+class LearnedValidity:
+    """Learned Gamma on a :class:`~sca_gym.planners.problem.JointSpaceProblem`."""
+
+    name = "learned"
+
+    def __init__(self, problem, boundary: Boundary | None = None,
+                 margin: float = DEFAULT_MARGIN) -> None:
+        self.problem = problem
+        self.boundary = boundary or Boundary.load(robot=problem.robot, backend="numba")
+        self.margin = float(margin)
+        self.rows = np.array(problem.submodels()) - 1
+        self.checks = 0
+        self.certifier = SegmentCertifier(self)
+
+    def gamma_q(self, q: np.ndarray) -> np.ndarray:
+        """Gamma of the relevant submodels at posture ``q`` (29,)."""
+        return self.boundary.gamma_and_grad_unchecked(q, False)[0][self.rows]
+
+    def gamma_and_grad(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gamma (k,) and its gradient over the planned joints (k, dim)."""
+        g, grad = self.boundary.gamma_and_grad_unchecked(self.problem.full(x), True)
+        return g[self.rows], grad[self.rows][:, self.problem.joints]
+
+    def valid(self, x: np.ndarray) -> bool:
+        self.checks += 1
+        return bool(self.gamma_q(self.problem.full(x)).min() > self.margin)
+
+    def clearance(self, x: np.ndarray) -> float:
+        return float(self.gamma_q(self.problem.full(x)).min() - self.margin)
+
+    def segment_valid(self, x1: np.ndarray, x2: np.ndarray) -> bool:
+        return self.certifier.segment_valid(x1, x2)
+
+    def describe(self, x: np.ndarray) -> str:
+        g = self.gamma_q(self.problem.full(x))
+        k = int(np.argmin(g))
+        return (f"Gamma of submodel {self.rows[k] + 1} is {g[k]:.2f}, margin "
+                f"{self.margin:g}")
+
+    def validity_checker(self, si) -> LearnedValidityChecker:
+        return LearnedValidityChecker(si, self)
+
+    def motion_validator(self, si) -> LipschitzMotionValidator:
+        return LipschitzMotionValidator(si, self)
+
+
+class MeshValidity:
+    """Exact mesh distances on a :class:`~sca_gym.planners.problem.JointSpaceProblem`."""
+
+    name = "mesh"
+
+    def __init__(self, problem, checker: MeshChecker | None = None,
+                 threshold: float = COLLIDED) -> None:
+        self.problem = problem
+        self.checker = checker or MeshChecker(problem.robot)
+        self.threshold = float(threshold)
+        self._submodels = problem.submodels()
+        self.checks = 0
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        return self.checker.query(q, self._submodels,
+                                  levels=(self.threshold, self.threshold))[0]
+
+    def valid(self, x: np.ndarray) -> bool:
+        self.checks += 1
+        return bool(self.distances(self.problem.full(x)).min() >= self.threshold)
+
+    def clearance(self, x: np.ndarray) -> float:
+        d = self.checker.distances(self.problem.full(x), self._submodels)
+        return float(d.min() - self.threshold)
+
+    def segment_valid(self, x1: np.ndarray, x2: np.ndarray) -> bool:
+        """Discrete check at the problem's resolution (x1 taken as checked)."""
+        step = self.problem.resolution * self.problem.max_extent
+        n = max(int(np.ceil(np.linalg.norm(x2 - x1) / step)), 1)
+        return all(self.valid(x1 + (x2 - x1) * t) for t in np.arange(1, n + 1) / n)
+
+    def describe(self, x: np.ndarray) -> str:
+        d, pairs = self.checker.query(self.problem.full(x), self._submodels)
+        k = int(np.argmin(d))
+        return (f"{pairs[k][0]} - {pairs[k][1]} at {d[k] * 100:.2f} cm, threshold "
+                f"{self.threshold * 100:g} cm")
+
+    def validity_checker(self, si) -> MeshValidityChecker:
+        return MeshValidityChecker(si, self)
+
+    def motion_validator(self, si) -> None:
+        return None  # OMPL's DiscreteMotionValidator
+
+
+class LearnedValidityChecker(ob.StateValidityChecker):
+    """``ob.StateValidityChecker`` on the learned Gamma (see :class:`LearnedValidity`)."""
+
+    def __init__(self, si: ob.SpaceInformation, validity: LearnedValidity) -> None:
+        super().__init__(si)
+        self.validity = validity
+
+    def isValid(self, state) -> bool:
+        return self.validity.valid(self.validity.problem.to_array(state))
+
+    def clearance(self, state) -> float:
+        return self.validity.clearance(self.validity.problem.to_array(state))
+
+
+class MeshValidityChecker(ob.StateValidityChecker):
+    """``ob.StateValidityChecker`` on exact mesh distances (see :class:`MeshValidity`)."""
+
+    def __init__(self, si: ob.SpaceInformation, validity: MeshValidity) -> None:
+        super().__init__(si)
+        self.validity = validity
+
+    def isValid(self, state) -> bool:
+        return self.validity.valid(self.validity.problem.to_array(state))
+
+    def clearance(self, state) -> float:
+        return self.validity.clearance(self.validity.problem.to_array(state))

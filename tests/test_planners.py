@@ -1,0 +1,138 @@
+"""OMPL plugin: problems, checkers, certified motions, guided sampling, verification."""
+
+import numpy as np
+import pytest
+from sca_gym.planners import (
+    PRESETS,
+    BoxLipschitz,
+    GradientGuidedSampler,
+    JointSpaceProblem,
+    LearnedValidity,
+    MeshValidity,
+    global_lipschitz,
+    plan,
+    verify_path,
+)
+
+from sca_gym.postures import posture
+
+
+@pytest.fixture(scope="module")
+def arms(robot):
+    return JointSpaceProblem(robot, "arms")
+
+
+@pytest.fixture(scope="module")
+def learned(arms, boundary):
+    return LearnedValidity(arms, boundary)
+
+
+def test_presets_cover_the_joint_sets(robot):
+    dims = {name: JointSpaceProblem(robot, name).dim for name in PRESETS}
+    assert dims == {"arms": 14, "upper_body": 17, "whole_body": 29}
+    p = JointSpaceProblem(robot, "arms")
+    assert p.submodels() == (1, 2, 3, 4, 5, 6, 7)
+    np.testing.assert_array_equal(p.full(p.reduce(p.hold)), p.hold)
+    with pytest.raises(ValueError, match="unknown joint preset"):
+        JointSpaceProblem(robot, "tail")
+
+
+def _easy_query(robot):
+    start = posture("home", robot)
+    goal = start.copy()
+    goal[robot.index("l_elbow")] += 0.4
+    goal[robot.index("r_shoulder_pitch")] -= 0.3
+    return start, goal
+
+
+def test_an_easy_query_solves_with_both_checkers(robot, arms, learned, checker):
+    start, goal = _easy_query(robot)
+    for validity in (learned, MeshValidity(arms, checker)):
+        result = plan(arms, start, goal, validity, planner="RRTConnect", time_limit=20.0)
+        assert result.solved, validity.name
+        np.testing.assert_allclose(result.path[0], start, atol=1e-9)
+        np.testing.assert_allclose(result.path[-1], goal, atol=1e-9)
+        assert verify_path(result.path, checker, 0.05, arms.submodels()).valid
+
+
+def test_a_goal_in_collision_is_refused_before_planning(robot, arms, learned):
+    with pytest.raises(ValueError, match="goal posture is in collision for the learned"):
+        plan(arms, posture("home", robot), posture("hands_crossed", robot), learned)
+    with pytest.raises(ValueError, match="outside its limits"):
+        bad = posture("home", robot)
+        bad[robot.index("l_elbow")] = 9.0
+        plan(arms, bad, posture("home", robot), learned)
+
+
+def test_gradient_guided_samples_reach_rrtconnect_and_prm(robot, arms, learned):
+    start, goal = _easy_query(robot)
+    for planner in ("GuidedRRTConnect", "PRM"):
+        result = plan(arms, start, goal, learned, planner=planner, guided=True,
+                      time_limit=5.0, seed=1)
+        assert result.solved and result.sampler_calls > 0, planner
+
+
+def test_guided_sampler_pushes_collided_samples_just_past_the_boundary(learned):
+    sampler = GradientGuidedSampler(learned, seed=0)
+    pushed, excess = 0, []
+    for _ in range(300):
+        x = sampler.uniform()
+        if learned.valid(x):
+            continue
+        y, ok = sampler.push(x)
+        pushed += 1
+        if ok:
+            excess.append(learned.gamma_q(learned.problem.full(y)).min() - learned.margin)
+    assert pushed > 10 and len(excess) / pushed > 0.8
+    assert min(excess) > 0 and np.median(excess) < 1.0  # just beyond the boundary
+
+
+def test_lipschitz_bounds_dominate_the_gradients(boundary, robot):
+    rng = np.random.default_rng(0)
+    q = robot.sample(500, rng)
+    _, grad = boundary.gamma_and_grad(q)
+    L = global_lipschitz(boundary.weights)
+    assert np.all(np.linalg.norm(grad, axis=2).max(axis=0) <= L + 1e-9)
+    box = BoxLipschitz(boundary.weights)
+    for _ in range(20):
+        c = robot.sample(1, rng)[0]
+        r = 0.05 * (robot.upper - robot.lower)
+        u = rng.normal(size=29)
+        u /= np.linalg.norm(u)
+        bound = box(c - r, c + r, u)
+        assert np.all(bound <= L + 1e-9)
+        inside = c + (rng.random((50, 29)) * 2 - 1) * r
+        _, g = boundary.gamma_and_grad(inside)
+        assert np.all(np.abs(g @ u) <= bound + 1e-9)
+
+
+def test_certified_intervals_hold_no_collided_posture(arms, learned):
+    rng = np.random.default_rng(3)
+    certifier = learned.certifier
+    certifier.certified = []
+    checked = certified_segments = 0
+    while certified_segments < 20:
+        a, b = arms.lower + rng.random((2, arms.dim)) * (arms.upper - arms.lower)
+        b = a + 0.3 * (b - a)
+        if not (learned.valid(a) and learned.valid(b)):
+            continue
+        certified_segments += certifier.segment_valid(a, b)
+    for qa, qb in certifier.certified:
+        t = np.linspace(0, 1, 25)[:, None]
+        gamma = learned.boundary.gamma(qa + t * (qb - qa))[:, learned.rows]
+        assert gamma.min() > learned.margin
+        checked += 25
+    certifier.certified = None
+    assert checked > 100
+    # Far fewer network evaluations than a check at the problem's resolution.
+    assert certifier.gamma_evaluations < certifier.discrete_evaluations
+
+
+def test_verify_path_finds_a_planted_collision(robot, checker):
+    home, crossed = posture("home", robot), posture("hands_crossed", robot)
+    v = verify_path(np.array([home, crossed, home]), checker, resolution=0.05)
+    assert not v.valid and v.collision[0] == 0
+    assert {"l_hand", "r_hand", "l_forearm", "r_forearm"} & set(v.links)
+    assert verify_path(np.array([home, home]), checker).valid
+    with pytest.raises(ValueError, match=r"\(K, 29\)"):
+        verify_path(np.zeros((3, 14)), checker)
