@@ -65,7 +65,7 @@ class DAQPSolver(QPSolver):
 
     def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
         n, m_eq = H.shape[0], A_eq.shape[0]
-        A = np.vstack([A_eq, C])
+        A = np.vstack([A_eq, C]) if m_eq else np.ascontiguousarray(C)
         bu = np.concatenate([upper, b_eq, d])
         bl = np.concatenate([lower, b_eq, np.full(C.shape[0], -1e30)])
         if self._sense is None or len(self._sense) != len(bu):

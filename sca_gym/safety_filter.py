@@ -72,7 +72,7 @@ class SafetyFilter(gym.ActionWrapper):
         scale = float(base.action_scale)
         q = base.posture()
         lower, upper = self.boundary.robot.lower, self.boundary.robot.upper
-        u = np.clip(a, -1.0, 1.0) * scale
+        u = np.minimum(np.maximum(a, -1.0), 1.0) * scale
         J = self._joints
         gamma, grad = self.boundary.gamma_and_grad_unchecked(
             np.asarray(q, self.boundary.dtype), True)
@@ -84,11 +84,12 @@ class SafetyFilter(gym.ActionWrapper):
             dq, status = res.x, "ok"
         else:
             dq, status = np.zeros_like(u), "fallback"
-        change = float(np.linalg.norm(dq - u))
+        diff = dq - u
+        change = float(np.sqrt(diff @ diff))
         self.last_info = {"modified": change > 1e-6, "change": change,
                           "min_gamma": float(gamma.min()), "status": status,
                           "solver_status": res.status}
-        return np.clip(dq / scale, -1.0, 1.0).astype(self.action_space.dtype)
+        return np.minimum(np.maximum(dq / scale, -1.0), 1.0).astype(self.action_space.dtype)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))

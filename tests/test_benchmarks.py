@@ -1,6 +1,7 @@
 """Benchmarks and figures run end to end (tiny sizes; speed is measured by the CLI)."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -60,3 +61,41 @@ def test_bench_dataset_measures_every_submodel(tmp_path, capsys):
     report = json.load(open(out))
     assert sorted(map(int, report["per_submodel"])) == list(range(1, 11))
     assert all(r["balanced"]["records"] == 40 for r in report["per_submodel"].values())
+
+
+def test_bench_ik_reports_table_iii_with_pictures(tmp_path, capsys):
+    out = tmp_path / "ik.json"
+    assert main(["bench", "ik", "--trials", "4", "--timing-trials", "1", "--quiet",
+                 "--out", str(out), "--plot", str(tmp_path / "ik.png"),
+                 "--pictures", str(tmp_path / "pics")]) == 0
+    report = json.loads(out.read_text())
+    assert set(report["methods"]) == {"none-15", "learned-15", "jacobian-15", "jacobian-30"}
+    for row in report["methods"].values():
+        assert set(row["median_ms"]) == {"daqp", "osqp", "proxsuite"}
+        assert 0 <= row["r_c"] <= 1 and row["d_cm"] > 0
+    assert report["methods"]["none-15"]["r_c"] > report["methods"]["learned-15"]["r_c"]
+    assert (tmp_path / "ik.png").stat().st_size > 10_000
+    assert len(report["pictures"]) == 2 and all(os.path.exists(p) for p in report["pictures"])
+    assert "learned-15" in capsys.readouterr().out
+
+
+def test_render_posture_draws_collided_links_red(tmp_path, capsys):
+    import matplotlib.image as mpimg
+
+    path = tmp_path / "zero.png"
+    assert main(["render-posture", "--posture", "zero", "--out", str(path)]) == 0
+    assert "collided:" in capsys.readouterr().out
+    img = mpimg.imread(path)
+    red = (img[..., 0] > 0.8) & (img[..., 1] < 0.25) & (img[..., 2] < 0.25)
+    assert red.sum() > 500
+
+
+def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
+    from sca_gym.benchmarks.env import run
+
+    report = run(episodes=2, timing_episodes=1, out=str(tmp_path / "env.json"),
+                 plot=str(tmp_path / "env.png"), progress=False)
+    for row in report["envs"].values():
+        assert row["unfiltered"]["steps"] >= 2 and row["filtered"]["fallbacks"] >= 0
+        assert set(row["filter_ms"]) == {"daqp", "osqp", "proxsuite"}
+    assert (tmp_path / "env.png").exists()
