@@ -102,7 +102,7 @@ def seed_ompl(seed: int) -> None:
     """Seed OMPL's random generator; OMPL allows this once per process, before any
     sampling (later calls are ignored here instead of printing OMPL's error)."""
     if not _SEEDED:
-        ou.RNG.setSeed(seed)
+        ou.RNG.setSeed(max(int(seed), 1))  # OMPL refuses 0
         _SEEDED.append(seed)
 
 

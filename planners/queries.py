@@ -3,7 +3,8 @@
 A query is a start and a goal posture, both free by the exact :class:`MeshChecker`
 (every checked pair of the planned submodels at least 1 cm apart) and by the learned
 checker at its default margin, whose straight line collides: at least
-``min_blocked`` of the postures along it (every 0.02 rad) are collided by the meshes.
+``min_blocked`` of the postures along it (every 0.1 rad) are collided by the meshes
+(candidates are screened first with the learned checker, which is 100x cheaper).
 Start and goal are drawn uniformly over the preset's joints (others at "home"), so the
 obstacles are what the robot's own body puts between them: arms passing through each
 other or the chest (preset "arms"), the torso in the way ("upper_body"), legs and arms
@@ -28,10 +29,12 @@ from .verify import densify
 DEFAULT_COUNTS = {"arms": 4, "upper_body": 2, "whole_body": 2}
 
 
-def blocked_fraction(problem, mesh: MeshValidity, a: np.ndarray, b: np.ndarray,
-                     resolution: float = 0.02) -> float:
+def blocked_fraction(problem, validity, a: np.ndarray, b: np.ndarray,
+                     resolution: float = 0.1) -> float:
+    """Share of the postures every ``resolution`` rad on the segment a-b that
+    ``validity`` (learned or mesh) calls in collision."""
     points, _ = densify(problem.full(np.array([a, b])), resolution)
-    return float(np.mean([not mesh.valid(problem.reduce(q)) for q in points]))
+    return float(np.mean([not validity.valid(problem.reduce(q)) for q in points]))
 
 
 def generate_queries(robot, counts: dict[str, int] | None = None, seed: int = 0,
@@ -53,6 +56,8 @@ def generate_queries(robot, counts: dict[str, int] | None = None, seed: int = 0,
                                                                      - problem.lower))
             if not (learned.valid(a) and learned.valid(b) and mesh.valid(a)
                     and mesh.valid(b)):
+                continue
+            if blocked_fraction(problem, learned, a, b) < 0.5 * min_blocked:
                 continue
             blocked = blocked_fraction(problem, mesh, a, b)
             if blocked < min_blocked:

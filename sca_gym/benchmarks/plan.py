@@ -147,14 +147,14 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
                     rec["repaired_collision_free"] = repaired.valid
                     rec["repair_margins"] = repaired.margins
             rows.append(rec)
-    report = _summarise(rows, data, runs, time_limit, mesh_time_limit, resolution, logs)
+    report = _summarise(rows, chosen, runs, time_limit, mesh_time_limit, resolution, logs)
     write_json({**report, "runs_detail": rows}, os.path.join(out_dir, "plan.json"))
     _plot(report, os.path.join(out_dir, "plan.png"))
     print_table(report)
     return report
 
 
-def _summarise(rows, data, runs, time_limit, mesh_time_limit, resolution, logs) -> dict:
+def _summarise(rows, queries, runs, time_limit, mesh_time_limit, resolution, logs) -> dict:
     groups: dict[str, dict] = {}
     for r in rows:
         g = groups.setdefault(f"{r['config']}/{r['planner']}", {"runs": []})
@@ -180,7 +180,7 @@ def _summarise(rows, data, runs, time_limit, mesh_time_limit, resolution, logs) 
         ratio = (summary["mesh/RRTConnect"]["median_solve_s"]
                  / summary["learned/RRTConnect"]["median_solve_s"])
     return {"benchmark": "joint-space planning, learned vs mesh checking",
-            "queries": [q["name"] for q in data["queries"]], "runs": runs,
+            "queries": [q["name"] for q in queries], "runs": runs,
             "time_limit_s": time_limit, "mesh_time_limit_s": mesh_time_limit,
             "verify_resolution_rad": resolution, "logs": logs, "summary": summary,
             "rrtconnect_mesh_over_learned_time": ratio}

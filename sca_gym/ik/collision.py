@@ -104,7 +104,7 @@ class RepulsionCollision(CollisionStrategy):
 
     name = "repulsion"
 
-    def __init__(self, robot, scale: float = 0.02, weight: float = 1.0,
+    def __init__(self, robot, scale: float = 0.02, weight: float = 3.0,
                  activation: float = NEAR) -> None:
         self.scale, self.weight, self.activation = scale, weight, activation
         geometry = load_link_geometry(robot)
