@@ -116,3 +116,12 @@ def test_sb3_ppo_trains_on_the_safe_env():
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(action)
     env.close()
+
+
+def test_terminate_on_collision_ends_the_episode():
+    env = gym.make("sca_gym/ICubReach-v0", terminate_on_collision=True)
+    env.reset(seed=0)
+    _put(env, "hands_crossed")
+    _, _, terminated, truncated, info = env.step(np.zeros(17, dtype=np.float32))
+    assert terminated and not truncated and info["cost"] == 1.0
+    env.close()

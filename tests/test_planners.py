@@ -136,3 +136,18 @@ def test_verify_path_finds_a_planted_collision(robot, checker):
     assert verify_path(np.array([home, home]), checker).valid
     with pytest.raises(ValueError, match=r"\(K, 29\)"):
         verify_path(np.zeros((3, 14)), checker)
+
+
+def test_no_nanobind_leak_report_reaches_the_user():
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from sca_gym.planners import JointSpaceProblem, plan; "
+            "from sca_gym.postures import posture; from sca_gym import ICub; r = ICub(); "
+            "p = JointSpaceProblem(r, 'arms'); a = posture('home', r); b = a.copy(); "
+            "b[r.index('l_elbow')] += 0.3; print(plan(p, a, b, time_limit=2.0).solved)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().endswith("True")
+    assert "leak" not in out.stderr
