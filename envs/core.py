@@ -18,6 +18,8 @@ import os
 import gymnasium as gym
 import numpy as np
 
+from sca_gym.checks import check_action
+
 from .robot import ICubUpperBody
 from .tasks import Reach
 
@@ -94,12 +96,7 @@ class RobotTaskEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got "
-                             f"{action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise ValueError("action contains NaN or inf")
+        action = check_action(action, self.action_space.shape)
         self.robot.set_action(action)
         self._contacts = self.robot.self_contacts()
         distances = self.task.distances(self.robot)

@@ -117,10 +117,10 @@ class MeshValidity:
         return None  # OMPL's DiscreteMotionValidator
 
 
-class LearnedValidityChecker(ob.StateValidityChecker):
-    """``ob.StateValidityChecker`` on the learned Gamma (see :class:`LearnedValidity`)."""
+class _ValidityChecker(ob.StateValidityChecker):
+    """An ``ob.StateValidityChecker`` over a numpy validity core."""
 
-    def __init__(self, si: ob.SpaceInformation, validity: LearnedValidity) -> None:
+    def __init__(self, si: ob.SpaceInformation, validity) -> None:
         super().__init__(si)
         self.validity = validity
 
@@ -131,15 +131,11 @@ class LearnedValidityChecker(ob.StateValidityChecker):
         return self.validity.clearance(self.validity.problem.to_array(state))
 
 
-class MeshValidityChecker(ob.StateValidityChecker):
-    """``ob.StateValidityChecker`` on exact mesh distances (see :class:`MeshValidity`)."""
+class LearnedValidityChecker(_ValidityChecker):
+    """``ob.StateValidityChecker`` on the learned Gamma (see :class:`LearnedValidity`):
+    valid when every relevant Gamma exceeds the margin; clearance min Gamma - margin."""
 
-    def __init__(self, si: ob.SpaceInformation, validity: MeshValidity) -> None:
-        super().__init__(si)
-        self.validity = validity
 
-    def isValid(self, state) -> bool:
-        return self.validity.valid(self.validity.problem.to_array(state))
-
-    def clearance(self, state) -> float:
-        return self.validity.clearance(self.validity.problem.to_array(state))
+class MeshValidityChecker(_ValidityChecker):
+    """``ob.StateValidityChecker`` on exact mesh distances (see :class:`MeshValidity`):
+    valid when no checked pair is closer than the threshold; clearance in metres."""

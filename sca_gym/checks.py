@@ -51,3 +51,13 @@ def check_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
             + (f" (row {row})" if q.shape[0] > 1 else "")
             + "; pass clip=True to clip postures to the joint limits"
         )
+
+
+def check_action(action: object, shape: tuple[int, ...]) -> np.ndarray:
+    """A float64 copy of an agent's action; ValueError on a wrong shape or NaN/inf."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != tuple(shape):
+        raise ValueError(f"action must have shape {tuple(shape)}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("action contains NaN or inf; check the policy's output")
+    return a

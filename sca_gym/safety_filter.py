@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 from .boundary import Boundary
+from .checks import check_action
 from .constraints import collision_rows
 from .qp import QPSolver, make_solver
 
@@ -61,13 +62,7 @@ class SafetyFilter(gym.ActionWrapper):
         self.last_info: dict = {}
 
     def action(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got "
-                             f"{a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("action contains NaN or inf: the safety filter cannot "
-                             "project it; check the policy's output")
+        a = check_action(action, self.action_space.shape)
         base = self.env.unwrapped
         scale = float(base.action_scale)
         q = base.posture()

@@ -18,9 +18,9 @@ import numpy as np
 from tqdm import tqdm
 
 from ..boundary import Boundary
-from ..io import write_json
 from ..qp import SOLVERS
 from ..safety_filter import SafetyFilter
+from .timing import emit
 
 ENVS = ("sca_gym/ICubReach-v0", "sca_gym/ICubReachBimanual-v0")
 
@@ -89,12 +89,7 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
                                        if f["collision_steps_per_episode"] > 0 else None)
         report["envs"][env_id] = row
         env.close()
-    print_table(report)
-    if out:
-        write_json(report, out)
-    if plot:
-        _plot(report, plot)
-    return report
+    return emit(report, print_table, out, plot, _plot)
 
 
 def print_table(report: dict) -> None:

@@ -25,11 +25,11 @@ from tqdm import tqdm
 
 from ..boundary import Boundary
 from ..ik import DifferentialIK, LearnedCollision, NoCollision, RepulsionCollision, pickup
-from ..io import write_json
 from ..mesh_checker import MeshChecker
 from ..qp import SOLVERS
 from ..robot import ICub
 from ..sim import ICubSim, save_posture_png
+from .timing import emit
 
 CONTACT = 1e-6  # m: FCL reports 0 for touching or interpenetrating meshes
 PAPER = {"none-15": (63.26, 6.56, 3.41), "learned-15": (4.86, 5.78, 3.61),
@@ -115,12 +115,7 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
         finally:
             sim.close()
         report["pictures"] = paths
-    print_table(report)
-    if out:
-        write_json(report, out)
-    if plot:
-        _plot(report, plot)
-    return report
+    return emit(report, print_table, out, plot, _plot)
 
 
 def print_table(report: dict) -> None:

@@ -16,3 +16,16 @@ def per_posture(fn, postures: np.ndarray, desc: str) -> tuple[np.ndarray, np.nda
         out.append(fn(q))
         times.append(time.perf_counter() - t)
     return np.array(out), np.array(times)
+
+
+def emit(report: dict, table, out: str | None, plot: str | None, plotter) -> dict:
+    """Print ``report`` with ``table``, write it as JSON to ``out`` and draw it with
+    ``plotter`` to ``plot`` (each when given); returns the report."""
+    from ..io import write_json
+
+    table(report)
+    if out:
+        write_json(report, out)
+    if plot:
+        plotter(report, plot)
+    return report
