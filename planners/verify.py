@@ -64,11 +64,12 @@ def verify_path(path: np.ndarray, checker: MeshChecker, resolution: float = 0.01
 @dataclass
 class RepairedPlan:
     """Outcome of :func:`plan_verified`: the last plan, its verification, the margins
-    tried in order."""
+    tried in order, and why the repair stopped early (``None`` when it did not)."""
 
     result: object
     verification: Verification | None
     margins: list[float] = field(default_factory=list)
+    stopped: str | None = None
 
     @property
     def valid(self) -> bool:
@@ -80,17 +81,36 @@ def plan_verified(problem, start, goal, checker: MeshChecker | None = None,
                   attempts: int = 3, resolution: float = 0.01, **plan_kwargs
                   ) -> RepairedPlan:
     """Plan with the learned checker, verify with meshes, re-plan with the margin raised
-    by ``increase`` (Gamma units) while a collision is found, ``attempts`` plans at most."""
+    by ``increase`` (Gamma units) while a collision is found, ``attempts`` plans at most.
+
+    The margin never exceeds 0.95 x the smaller Gamma of the start and goal (beyond it
+    they would be invalid themselves); when no larger margin is left, the repair stops
+    and says why in ``stopped``."""
     from .planning import plan
     from .validity import DEFAULT_MARGIN, LearnedValidity
 
     checker = checker or MeshChecker(problem.robot)
     margin = DEFAULT_MARGIN if margin is None else margin
-    tried, result, verification = [], None, None
+    tried, result, verification, stopped = [], None, None, None
+    probe = LearnedValidity(problem, boundary, 0.0)
+    ends = [np.asarray(x, dtype=float) for x in (start, goal)]
+    cap = 0.95 * min(probe.gamma_q(x if x.shape == (29,) else problem.full(x)).min()
+                     for x in ends)
     for _ in range(attempts):
+        if tried and margin > cap:
+            if cap <= tried[-1]:
+                stopped = (f"no larger margin is possible: start or goal has Gamma "
+                           f"{cap / 0.95:.2f}")
+                break
+            margin = cap
+        validity = LearnedValidity(problem, probe.boundary, margin)
+        try:
+            result_next = plan(problem, start, goal, validity, **plan_kwargs)
+        except ValueError as exc:  # start or goal inside the larger margin
+            stopped = str(exc)
+            break
         tried.append(margin)
-        validity = LearnedValidity(problem, boundary, margin)
-        result = plan(problem, start, goal, validity, **plan_kwargs)
+        result = result_next
         if not result.solved:
             verification = None
             break
@@ -98,4 +118,4 @@ def plan_verified(problem, start, goal, checker: MeshChecker | None = None,
         if verification.valid:
             break
         margin += increase
-    return RepairedPlan(result, verification, tried)
+    return RepairedPlan(result, verification, tried, stopped)

@@ -151,3 +151,19 @@ def test_no_nanobind_leak_report_reaches_the_user():
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().endswith("True")
     assert "leak" not in out.stderr
+
+
+def test_repair_replans_with_a_larger_margin_and_stops_when_none_is_left(robot, arms,
+                                                                         boundary, checker):
+    from sca_gym.planners import plan_verified
+
+    start, goal = _easy_query(robot)
+    repaired = plan_verified(arms, start, goal, checker, boundary, margin=1.0, attempts=2,
+                             resolution=0.05, time_limit=5.0)
+    assert repaired.valid and repaired.margins == [1.0]
+    # A margin beyond the start's and goal's own Gamma cannot be used: it says so.
+    probe = LearnedValidity(arms, boundary, 0.0)
+    g = max(probe.gamma_q(start).min(), probe.gamma_q(goal).min())
+    stuck = plan_verified(arms, start, goal, checker, boundary, margin=g + 5.0,
+                          time_limit=1.0)
+    assert not stuck.valid and stuck.margins == [] and "in collision" in stuck.stopped

@@ -117,8 +117,15 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
                          f"{[q['name'] for q in data['queries']]}")
     checker = MeshChecker(robot)
     os.makedirs(out_dir, exist_ok=True)
-    rows, logs = [], []
-    jobs = [(q, c) for q in chosen for c in CONFIGS]
+    settings = {"runs": runs, "time_limit": time_limit, "mesh_time_limit": mesh_time_limit,
+                "seed": seed, "resolution": resolution, "queries": data["queries"]}
+    partial_path = os.path.join(out_dir, "partial.json")
+    done = _resume(partial_path, settings)
+    rows = [r for rs in done.values() for r in rs]
+    logs = [os.path.join(out_dir, f"{key}.log") for key in done]
+    jobs = [(q, c) for q in chosen for c in CONFIGS if f"{q['name']}-{c}" not in done]
+    if done:
+        print(f"resuming: {len(done)} query/config pairs already done in {partial_path}")
     for query, config in tqdm(jobs, desc="bench plan", disable=not progress):
         problem = JointSpaceProblem(robot, query["preset"])
         validity = (MeshValidity(problem, checker) if config == "mesh"
@@ -126,9 +133,11 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         budget = mesh_time_limit if config == "mesh" else time_limit
         bench, records = _run_config(problem, validity, CONFIGS[config], query, runs, budget,
                                      config.endswith("guided"), seed)
-        log = os.path.join(out_dir, f"{query['name']}-{config}.log")
+        key = f"{query['name']}-{config}"
+        log = os.path.join(out_dir, f"{key}.log")
         bench.saveResultsToFile(log)
         logs.append(log)
+        done[key] = []
         for rec in records:
             path = rec.pop("path")
             rec.update(query=query["name"], preset=query["preset"], config=config,
@@ -146,12 +155,34 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
                                              time_limit=budget, resolution=resolution)
                     rec["repaired_collision_free"] = repaired.valid
                     rec["repair_margins"] = repaired.margins
+                    rec["repair_stopped"] = repaired.stopped
             rows.append(rec)
+            done[key].append(rec)
+        write_json({"settings": settings, "done": done}, partial_path)  # resumable
     report = _summarise(rows, chosen, runs, time_limit, mesh_time_limit, resolution, logs)
     write_json({**report, "runs_detail": rows}, os.path.join(out_dir, "plan.json"))
     _plot(report, os.path.join(out_dir, "plan.png"))
     print_table(report)
     return report
+
+
+def _resume(path: str, settings: dict) -> dict:
+    """Records of the query/config pairs a previous run with the same settings
+    finished (written after each pair), or nothing."""
+    import json
+
+    if not os.path.exists(path):
+        return {}
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except (OSError, json.JSONDecodeError):
+        print(f"ignoring unreadable {path}; starting over")
+        return {}
+    if data.get("settings") != json.loads(json.dumps(settings)):
+        print(f"{path} was written with other settings; starting over")
+        return {}
+    return data.get("done", {})
 
 
 def _summarise(rows, queries, runs, time_limit, mesh_time_limit, resolution, logs) -> dict:
