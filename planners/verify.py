@@ -63,12 +63,20 @@ def verify_path(path: np.ndarray, checker: MeshChecker, resolution: float = 0.01
 
 @dataclass
 class RepairedPlan:
-    """Outcome of :func:`plan_verified`: the last plan, its verification, the margins
-    tried in order, and why the repair stopped early (``None`` when it did not)."""
+    """Outcome of :func:`plan_verified`.
 
-    result: object
+    Attributes:
+        path: the final path (K, 29), or None when nothing was found.
+        verification: its verification by the exact meshes.
+        margins: the learned margins planned with, in order.
+        segment_repairs: segments re-planned with the exact meshes.
+        stopped: why the margin repair stopped early, if it did.
+    """
+
+    path: np.ndarray | None
     verification: Verification | None
     margins: list[float] = field(default_factory=list)
+    segment_repairs: int = 0
     stopped: str | None = None
 
     @property
@@ -78,44 +86,71 @@ class RepairedPlan:
 
 def plan_verified(problem, start, goal, checker: MeshChecker | None = None,
                   boundary=None, margin: float | None = None, increase: float = 2.0,
-                  attempts: int = 3, resolution: float = 0.01, **plan_kwargs
-                  ) -> RepairedPlan:
-    """Plan with the learned checker, verify with meshes, re-plan with the margin raised
-    by ``increase`` (Gamma units) while a collision is found, ``attempts`` plans at most.
+                  attempts: int = 3, resolution: float = 0.01, segment_attempts: int = 3,
+                  mesh_time_limit: float = 20.0, **plan_kwargs) -> RepairedPlan:
+    """Plan with the learned checker, verify with exact meshes, and repair.
 
-    The margin never exceeds 0.95 x the smaller Gamma of the start and goal (beyond it
-    they would be invalid themselves); when no larger margin is left, the repair stops
-    and says why in ``stopped``."""
+    1. Re-plan with the margin raised by ``increase`` (Gamma units) while a collision is
+       found, ``attempts`` plans at most. The margin never exceeds 0.95 x the smaller
+       Gamma of the start and goal (beyond it they would be invalid themselves).
+    2. If the path still collides, re-plan just the colliding stretch (between the
+       nearest mesh-free waypoints around it) with the exact mesh checker and splice it
+       in, ``segment_attempts`` times at most.
+    """
     from .planning import plan
-    from .validity import DEFAULT_MARGIN, LearnedValidity
+    from .validity import DEFAULT_MARGIN, LearnedValidity, MeshValidity
 
     checker = checker or MeshChecker(problem.robot)
     margin = DEFAULT_MARGIN if margin is None else margin
-    tried, result, verification, stopped = [], None, None, None
+    tried, path, verification, stopped = [], None, None, None
     probe = LearnedValidity(problem, boundary, 0.0)
     ends = [np.asarray(x, dtype=float) for x in (start, goal)]
     cap = 0.95 * min(probe.gamma_q(x if x.shape == (29,) else problem.full(x)).min()
                      for x in ends)
     for _ in range(attempts):
-        if tried and margin > cap:
-            if cap <= tried[-1]:
+        if margin > cap:
+            if tried and cap <= tried[-1]:
                 stopped = (f"no larger margin is possible: start or goal has Gamma "
                            f"{cap / 0.95:.2f}")
                 break
             margin = cap
         validity = LearnedValidity(problem, probe.boundary, margin)
-        try:
-            result_next = plan(problem, start, goal, validity, **plan_kwargs)
-        except ValueError as exc:  # start or goal inside the larger margin
-            stopped = str(exc)
-            break
+        result = plan(problem, start, goal, validity, **plan_kwargs)
         tried.append(margin)
-        result = result_next
         if not result.solved:
-            verification = None
             break
-        verification = verify_path(result.path, checker, resolution, problem.submodels())
+        path = result.path
+        verification = verify_path(path, checker, resolution, problem.submodels())
         if verification.valid:
-            break
+            return RepairedPlan(path, verification, tried, 0, stopped)
         margin += increase
-    return RepairedPlan(result, verification, tried, stopped)
+    repairs = 0
+    if path is not None and verification is not None:
+        mesh = MeshValidity(problem, checker)
+        while not verification.valid and repairs < segment_attempts:
+            stretch = _replan_stretch(problem, path, verification, mesh, plan,
+                                      mesh_time_limit)
+            if stretch is None:
+                break
+            path = stretch
+            repairs += 1
+            verification = verify_path(path, checker, resolution, problem.submodels())
+    return RepairedPlan(path, verification, tried, repairs, stopped)
+
+
+def _replan_stretch(problem, path, verification, mesh, plan, time_limit):
+    """``path`` with the stretch around its first collision re-planned on meshes."""
+    i = verification.collision[0]
+    lo, hi = i, i + 1
+    while lo > 0 and not mesh.valid(problem.reduce(path[lo])):
+        lo -= 1
+    while hi < len(path) - 1 and not mesh.valid(problem.reduce(path[hi])):
+        hi += 1
+    try:
+        result = plan(problem, path[lo], path[hi], mesh, planner="RRTConnect",
+                      time_limit=time_limit)
+    except ValueError:
+        return None
+    if not result.solved:
+        return None
+    return np.concatenate([path[:lo], result.path, path[hi + 1:]])

@@ -153,17 +153,26 @@ def test_no_nanobind_leak_report_reaches_the_user():
     assert "leak" not in out.stderr
 
 
-def test_repair_replans_with_a_larger_margin_and_stops_when_none_is_left(robot, arms,
+def test_repair_caps_the_margin_and_replans_colliding_stretches_on_meshes(robot, arms,
                                                                          boundary, checker):
-    from sca_gym.planners import plan_verified
+    from sca_gym.planners import MeshValidity, plan_verified
+    from sca_gym.planners.planning import plan as plan_fn
+    from sca_gym.planners.verify import _replan_stretch
 
     start, goal = _easy_query(robot)
     repaired = plan_verified(arms, start, goal, checker, boundary, margin=1.0, attempts=2,
                              resolution=0.05, time_limit=5.0)
-    assert repaired.valid and repaired.margins == [1.0]
-    # A margin beyond the start's and goal's own Gamma cannot be used: it says so.
+    assert repaired.valid and repaired.margins == [1.0] and repaired.segment_repairs == 0
+    # A margin beyond the start's or goal's own Gamma is capped below it.
     probe = LearnedValidity(arms, boundary, 0.0)
-    g = max(probe.gamma_q(start).min(), probe.gamma_q(goal).min())
-    stuck = plan_verified(arms, start, goal, checker, boundary, margin=g + 5.0,
-                          time_limit=1.0)
-    assert not stuck.valid and stuck.margins == [] and "in collision" in stuck.stopped
+    g = min(probe.gamma_q(start).min(), probe.gamma_q(goal).min())
+    capped = plan_verified(arms, start, goal, checker, boundary, margin=g + 5.0,
+                           attempts=1, resolution=0.05, time_limit=5.0)
+    assert capped.margins == [pytest.approx(0.95 * g)]
+    # A path through the hands-crossed collision: its stretch is re-planned on meshes.
+    bad = np.array([start, posture("hands_crossed", robot), goal])
+    v = verify_path(bad, checker, 0.05)
+    fixed = _replan_stretch(arms, bad, v, MeshValidity(arms, checker), plan_fn, 20.0)
+    assert fixed is not None and verify_path(fixed, checker, 0.05).valid
+    np.testing.assert_allclose(fixed[0], start)
+    np.testing.assert_allclose(fixed[-1], goal)

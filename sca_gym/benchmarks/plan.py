@@ -155,6 +155,7 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
                                              time_limit=budget, resolution=resolution)
                     rec["repaired_collision_free"] = repaired.valid
                     rec["repair_margins"] = repaired.margins
+                    rec["repair_segments"] = repaired.segment_repairs
                     rec["repair_stopped"] = repaired.stopped
             rows.append(rec)
             done[key].append(rec)
