@@ -98,6 +98,8 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         seed: int = 0, resolution: float = 0.01, out_dir: str = "bench_results/plan",
         progress: bool = True) -> dict:
     """Run the benchmark; writes ``out_dir``/{plan.json, plan.png, *.log}."""
+    from ompl import util as ou
+
     from sca_gym.planners import (
         JointSpaceProblem,
         LearnedValidity,
@@ -110,6 +112,7 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
 
     robot = robot or ICub()
     seed_ompl(seed)
+    ou.setLogLevel(ou.LOG_WARN)  # OMPL's per-solve "Info" lines would drown the table
     data = load_queries(queries)
     chosen = [q for q in data["queries"] if names is None or q["name"] in names]
     if not chosen:
