@@ -11,9 +11,11 @@ solves
     -\\nabla_J\\Gamma_i(q)\\,\\Delta q \\le \\ln(\\Gamma_i(q) - m + 1),\\; i = 1..10
 
 (:func:`sca_gym.constraints.collision_rows`; s = ``scale``, the action's own bound, and
-m = ``margin``) and passes ``dq / scale`` on. The joints outside J are not moved by the
-env, so their gradient columns drop out. If the QP fails or is infeasible, the filter
-stops the robot (dq = 0, safe from a free posture) and says so.
+m = ``margin``) and passes ``dq / scale`` on. When u clipped to the box already
+satisfies every collision row it is the QP's optimum and no QP is solved. The joints
+outside J are not moved by the env, so their gradient columns drop out. If the QP fails
+or is infeasible, the filter stops the robot (dq = 0, safe from a free posture) and
+says so.
 
 The wrapped env must expose, on ``env.unwrapped``, ``posture()`` (29,) rad,
 ``active_joints`` (indices into the 29) and ``action_scale`` (rad per unit action), as
@@ -42,10 +44,13 @@ class SafetyFilter(gym.ActionWrapper):
         boundary: the learned Gamma; default ``Boundary.load()`` (shipped, 1 cm).
         solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
         margin: keep Gamma >= margin instead of >= 0.
+        skip_inactive: skip the QP when the clipped action satisfies every row (exact;
+            False always solves, to time the QP back ends).
     """
 
     def __init__(self, env: gym.Env, boundary: Boundary | None = None,
-                 solver: str | QPSolver = "daqp", margin: float = 0.0) -> None:
+                 solver: str | QPSolver = "daqp", margin: float = 0.0,
+                 skip_inactive: bool = True) -> None:
         super().__init__(env)
         base = env.unwrapped
         for name in ("posture", "active_joints", "action_scale"):
@@ -55,6 +60,7 @@ class SafetyFilter(gym.ActionWrapper):
         self.boundary = boundary or Boundary.load()
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.margin = float(margin)
+        self.skip_inactive = skip_inactive
         self._joints = np.asarray(base.active_joints)
         n = len(self._joints)
         self._H = 2.0 * np.eye(n)
@@ -74,16 +80,23 @@ class SafetyFilter(gym.ActionWrapper):
         C, d = collision_rows(gamma - self.margin, grad[:, J])
         lo = np.maximum(lower[J] - q[J], -scale)
         hi = np.minimum(upper[J] - q[J], scale)
-        res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
-        if res.ok:
-            dq, status = res.x, "ok"
+        # The box projection of u is the QP's optimum without the collision rows; when it
+        # satisfies them it is the optimum with them too (exact, and most steps).
+        boxed = np.minimum(np.maximum(u, lo), hi)
+        if self.skip_inactive and np.all(C @ boxed <= d):
+            dq, status, solver_status = boxed, "ok", "rows inactive"
         else:
-            dq, status = np.zeros_like(u), "fallback"
+            res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
+            solver_status = res.status
+            if res.ok:
+                dq, status = res.x, "ok"
+            else:
+                dq, status = np.zeros_like(u), "fallback"
         diff = dq - u
         change = float(np.sqrt(diff @ diff))
         self.last_info = {"modified": change > 1e-6, "change": change,
                           "min_gamma": float(gamma.min()), "status": status,
-                          "solver_status": res.status}
+                          "solver_status": solver_status}
         return np.minimum(np.maximum(dq / scale, -1.0), 1.0).astype(self.action_space.dtype)
 
     def step(self, action):

@@ -97,5 +97,5 @@ def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
                  plot=str(tmp_path / "env.png"), progress=False)
     for row in report["envs"].values():
         assert row["unfiltered"]["steps"] >= 2 and row["filtered"]["fallbacks"] >= 0
-        assert set(row["filter_ms"]) == {"daqp", "osqp", "proxsuite"}
+        assert set(row["filter_ms"]) == {"default", "daqp QP", "osqp QP", "proxsuite QP"}
     assert (tmp_path / "env.png").exists()

@@ -125,3 +125,19 @@ def test_terminate_on_collision_ends_the_episode():
     _, _, terminated, truncated, info = env.step(np.zeros(17, dtype=np.float32))
     assert terminated and not truncated and info["cost"] == 1.0
     env.close()
+
+
+def test_skipping_inactive_rows_gives_the_qp_solution(boundary):
+    """The shortcut (no QP when the clipped action satisfies every row) is exact."""
+    env = gym.make("sca_gym/ICubReach-v0")
+    fast = sca_gym.SafetyFilter(env, boundary)
+    full = sca_gym.SafetyFilter(env, boundary, skip_inactive=False)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    skipped = 0
+    for _ in range(30):
+        a = rng.uniform(-1, 1, 17).astype(np.float32)
+        np.testing.assert_allclose(fast.action(a), full.action(a), atol=1e-5)
+        skipped += fast.last_info["solver_status"] == "rows inactive"
+        env.step(a)
+    assert skipped > 0

@@ -75,13 +75,12 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
         row = {"unfiltered": _episodes(env, episodes, seed, None, progress, "unfiltered")}
         filt = SafetyFilter(env, boundary, solver="daqp", margin=margin)
         row["filtered"] = _episodes(env, episodes, seed, filt, progress, "filtered")
-        row["filter_ms"] = {"daqp": row["filtered"]["filter_median_ms"]}
-        for name in SOLVERS:
-            if name == "daqp":
-                continue
-            other = SafetyFilter(env, boundary, solver=name, margin=margin)
-            row["filter_ms"][name] = _episodes(env, timing_episodes, seed, other, False,
-                                               name)["filter_median_ms"]
+        row["filter_ms"] = {"default": row["filtered"]["filter_median_ms"]}
+        for name in SOLVERS:  # every step through the QP, to compare the back ends
+            other = SafetyFilter(env, boundary, solver=name, margin=margin,
+                                 skip_inactive=False)
+            row["filter_ms"][f"{name} QP"] = _episodes(env, timing_episodes, seed, other,
+                                                       False, name)["filter_median_ms"]
         u, f = row["unfiltered"], row["filtered"]
         # None when the filtered run had no collision step at all (ratio unbounded)
         row["collision_step_ratio"] = (u["collision_steps_per_episode"]
