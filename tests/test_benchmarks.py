@@ -99,3 +99,26 @@ def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
         assert row["unfiltered"]["steps"] >= 2 and row["filtered"]["fallbacks"] >= 0
         assert set(row["filter_ms"]) == {"default", "daqp QP", "osqp QP", "proxsuite QP"}
     assert (tmp_path / "env.png").exists()
+
+
+def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
+    import shutil
+    import subprocess
+    import sys
+
+    from sca_gym.benchmarks.plan import run
+
+    report = run(runs=1, time_limit=1.0, mesh_time_limit=5.0, names=["arms-1"],
+                 out_dir=str(tmp_path), progress=False)
+    assert report["queries"] == ["arms-1"] and report["runs"] == 1
+    assert {"learned/RRTConnect", "learned-guided/GuidedRRTConnect",
+            "mesh/RRTConnect"} <= set(report["summary"])
+    assert report["summary"]["learned-guided/GuidedRRTConnect"]["sampler_calls"] > 0
+    assert (tmp_path / "plan.png").exists() and (tmp_path / "plan.json").exists()
+    log = tmp_path / "arms-1-learned.log"
+    stats = shutil.which("ompl_benchmark_statistics",
+                         path=os.path.dirname(sys.executable))
+    out = subprocess.run([stats, str(log), "-d", str(tmp_path / "b.db")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and (tmp_path / "b.db").stat().st_size > 0
+    assert "RRTConnect median solve time" in capsys.readouterr().out
