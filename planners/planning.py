@@ -6,7 +6,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
@@ -82,13 +81,12 @@ def plan(problem, start, goal, validity=None, planner: str = "RRTConnect",
     ss.setPlanner(pl)
     checks0 = validity.checks
     t = time.perf_counter()
-    status = ss.solve(time_limit)
+    ss.solve(time_limit)
     solved = bool(ss.haveExactSolutionPath())
     if solved and simplify:
         ss.simplifySolution(min(1.0, time_limit))
     seconds = time.perf_counter() - t
     path = problem.path_array(ss.getSolutionPath()) if solved else None
-    del status
     return PlanResult(solved, path, seconds, planner,
                       float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
                       if solved else float("nan"),
@@ -120,4 +118,4 @@ def _allocator(sampler):
     return allocate
 
 
-__all__ = ["PLANNERS", "PlanResult", "make_planner", "ob", "plan", "seed_ompl"]
+__all__ = ["PLANNERS", "PlanResult", "make_planner", "plan", "seed_ompl"]

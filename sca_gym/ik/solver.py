@@ -120,15 +120,6 @@ class DifferentialIK:
     def frame_placement(self, frame: str) -> pin.SE3:
         return self.data.oMf[self.kin.frame_id(frame)]
 
-    def _task_rows(self, task: Task) -> tuple[np.ndarray, np.ndarray]:
-        if task.kind == "com":
-            return self._jcom[:, self._iv], task.target - self._com
-        placement = self.frame_placement(task.frame)
-        jac = self.frame_jacobian(task.frame)
-        if task.kind == "position":
-            return jac[:3], task.target - placement.translation
-        return jac[3:], pin.log3(task.target @ placement.rotation.T)
-
     # -- solve ----------------------------------------------------------------------------
     def check_configuration(self, q: object) -> np.ndarray:
         """Validated floating-base configuration (36,); joints within limits."""
@@ -147,8 +138,11 @@ class DifferentialIK:
         """Norm of every task's error at ``q`` (m or rad)."""
         qf = self._q_full
         qf[self._iq] = self.check_configuration(q)
-        self._update(qf, any(t.kind == "com" for t in tasks))
-        return {t.name: float(np.linalg.norm(self._task_rows(t)[1])) for t in tasks}
+        if not tasks:
+            self._update(qf, False)
+            return {}
+        e = self._linearise(self._plan(tasks), qf)[1]
+        return {t.name: float(np.linalg.norm(e[3 * k:3 * k + 3])) for k, t in enumerate(tasks)}
 
     def _plan(self, tasks: Sequence[Task]) -> _Plan:
         frames = sorted({t.frame for t in tasks if t.frame})
