@@ -53,3 +53,13 @@ def read_npz(path: str) -> dict[str, np.ndarray]:
             return {k: npz[k] for k in npz.files}
     except (OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
         raise ValueError(f"unreadable ({exc})") from exc
+
+
+def save_figure(fig, path: str, dpi: int = 120, **kwargs) -> str:
+    """Write a matplotlib figure to ``path`` (creating its folder) and close it."""
+    import matplotlib.pyplot as plt
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=dpi, **kwargs)
+    plt.close(fig)
+    return path

@@ -15,12 +15,12 @@ of the environments, not the learned model.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 from .collision_pairs import rigid_bodies
+from .io import save_figure
 from .robot import ICub
 from .silence import silenced
 
@@ -195,7 +195,4 @@ def save_posture_png(path: str, q: np.ndarray, highlight: Iterable[str] = (),
     ax.set_axis_off()
     if title:
         ax.set_title(title, fontsize=9)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100, bbox_inches="tight")

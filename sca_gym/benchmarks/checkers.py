@@ -21,7 +21,7 @@ import numpy as np
 
 from ..boundary import Boundary
 from ..bullet_checker import BulletChecker
-from ..io import write_json
+from ..io import save_figure, write_json
 from ..mesh_checker import MeshChecker
 from ..robot import ICub
 from .timing import per_posture
@@ -159,5 +159,4 @@ def _plot(rows: dict, path: str) -> None:
                 f"{rows[n]['label_accuracy']:.3f}", va="center", fontsize=8)
     ax.set_title("Self-collision checkers: time and label accuracy vs exact mesh distance")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)

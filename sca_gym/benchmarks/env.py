@@ -10,7 +10,6 @@ time per step is measured for every QP back end on the same postures and actions
 
 from __future__ import annotations
 
-import os
 import time
 
 import gymnasium as gym
@@ -18,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..boundary import Boundary
+from ..io import save_figure
 from ..qp import SOLVERS
 from ..safety_filter import SafetyFilter
 from .timing import emit
@@ -130,6 +130,4 @@ def _plot(report: dict, path: str) -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle(f"Random policy, {report['episodes']} episodes per env", fontsize=10)
     fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)

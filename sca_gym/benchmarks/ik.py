@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from ..boundary import Boundary
 from ..ik import DifferentialIK, LearnedCollision, NoCollision, RepulsionCollision, pickup
+from ..io import save_figure
 from ..mesh_checker import MeshChecker
 from ..qp import SOLVERS
 from ..robot import ICub
@@ -159,6 +160,4 @@ def _plot(report: dict, path: str) -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle(f"Pick-up IK, {report['trials']} boxes", fontsize=10)
     fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)

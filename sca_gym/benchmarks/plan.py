@@ -26,7 +26,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from ..io import write_json
+from ..io import save_figure, write_json
 from ..mesh_checker import MeshChecker
 from ..robot import ICub
 from ..silence import silenced
@@ -264,5 +264,4 @@ def _plot(report: dict, path: str) -> None:
     fig.suptitle(f"Planning, {len(report['queries'])} queries x {report['runs']} runs",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
