@@ -158,6 +158,20 @@ def test_report_runs_the_protocol_and_writes_tables(tmp_path):
     assert "Table VI" in tables and "Table IV" in tables and "| 9 | 9 |" in tables
     assert "/ 0.998" in tables  # the paper's test accuracy for submodels 9 and 10
 
+    # An interrupted report resumes: finished repetitions are kept, missing ones redone.
+    args = ["report", "--data-root", str(root), "--out", out, "--methods", "nn",
+            "--repetitions", "2", "--test-size", "150", "--kernel-size", "200",
+            "--submodels", "9", "--max-epochs", "5"]
+    runs = list(nn["runs"])
+    nn["runs"] = runs[:1]
+    with open(f"{out}/report.json", "w") as fh:
+        json.dump(report, fh)
+    assert main(args) == 0
+    resumed = json.load(open(f"{out}/report.json"))["submodels"]["9"]["nn"]["runs"]
+    assert resumed[0] == runs[0] and len(resumed) == 2
+    assert resumed[1]["accuracy"] == runs[1]["accuracy"]  # same seed, same split
+    assert main(args[:-1] + ["6"]) == 2  # other settings are refused, not mixed in
+
 
 def test_centring_is_folded_exactly_into_the_first_layer(data):
     """Training uses u = 2x - 1; the saved network must give the same predictions on x

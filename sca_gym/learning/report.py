@@ -10,6 +10,7 @@ training time and evaluation time, beside the paper's figures.
 
 from __future__ import annotations
 
+import json
 import os
 import time
 
@@ -52,43 +53,82 @@ def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dic
     return m
 
 
+def _settings(repetitions, test_size, kernel_size, margin, config) -> dict:
+    settings = {"repetitions": repetitions, "test_size": test_size,
+                "kernel_size": kernel_size, "margin": margin, "train_config": config.to_dict()}
+    return json.loads(json.dumps(settings))  # as it reads back from report.json
+
+
+def _resume(path: str, settings: dict) -> dict:
+    """The results of an earlier run into the same folder, or a fresh skeleton; an
+    earlier run with other settings is refused rather than mixed in."""
+    if not os.path.exists(path):
+        return {**settings, "submodels": {}}
+    try:
+        with open(path) as fh:
+            results = json.load(fh)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path} exists but cannot be read ({exc}); move it away to "
+                         f"start the report afresh") from exc
+    old = {k: results.get(k) for k in settings}
+    if old != settings:
+        diff = sorted(k for k in settings if old[k] != settings[k])
+        raise ValueError(f"{path} holds a report run with other settings ({', '.join(diff)}"
+                         f" differ); pass another --out or delete it to start afresh")
+    return results
+
+
+def _summarise(reps: list[dict]) -> dict:
+    keys = [k for k in reps[0] if isinstance(reps[0][k], int | float)]
+    return {"mean": {k: float(np.mean([m[k] for m in reps])) for k in keys},
+            "std": {k: float(np.std([m[k] for m in reps])) for k in keys},
+            "runs": reps}
+
+
 def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                repetitions: int = 5, test_size: int = 30000, kernel_size: int = 20000,
                submodels: tuple[int, ...] | None = None, margin: float | None = None,
                config: TrainConfig | None = None) -> dict:
     """Run the protocol on ``data_root/smNN`` datasets; write ``report.json`` and
-    ``tables.md`` to ``out_dir``; return the results."""
+    ``tables.md`` to ``out_dir``; return the results.
+
+    ``report.json`` is rewritten after every repetition, and a rerun into the same
+    folder with the same settings resumes: finished repetitions are kept, not redone."""
     config = config or TrainConfig()
     unknown = set(methods) - set(METHODS)
     if unknown:
         raise ValueError(f"unknown methods {sorted(unknown)}; use {METHODS}")
     numbers = submodels or tuple(sm.number for sm in SUBMODELS)
-    results: dict = {"repetitions": repetitions, "test_size": test_size,
-                     "kernel_size": kernel_size, "submodels": {}}
     os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "report.json")
+    results = _resume(path, _settings(repetitions, test_size, kernel_size, margin, config))
     for k in numbers:
+        entry = results["submodels"].setdefault(str(k), {})
+        if all(len(entry.get(m, {}).get("runs", ())) == repetitions for m in methods):
+            continue
         data = load_dataset(os.path.join(data_root, f"sm{k:02d}"))
         y = data.collided(margin)
         x = data.features
         if len(x) <= test_size:
             raise ValueError(f"submodel {k}: {len(x)} records, not more than the test size "
                              f"{test_size}")
-        entry = results["submodels"][str(k)] = {"records": len(x), "dim": x.shape[1]}
+        if entry.setdefault("records", len(x)) != len(x):
+            raise ValueError(f"submodel {k}: {path} was computed on {entry['records']} "
+                             f"records, the dataset now has {len(x)}; pass another --out")
+        entry["dim"] = x.shape[1]
         for method in methods:
             hyper = None
             if method != "nn":
                 hyper = entry.get("svm_hyper") or grid_search_svm(x, y, seed=0)
                 entry["svm_hyper"] = {kk: v for kk, v in hyper.items() if kk != "grid"}
-            reps = []
-            for r in tqdm(range(repetitions), desc=f"SM{k} {method}", leave=False):
+            reps = entry.get(method, {}).get("runs", [])
+            for r in tqdm(range(len(reps), repetitions), desc=f"SM{k} {method}",
+                          leave=False):
                 perm = np.random.default_rng(r).permutation(len(x))
                 reps.append(_one(method, x, y, perm[test_size:], perm[:test_size], r,
                                  kernel_size, hyper, config))
-            keys = [kk for kk in reps[0] if isinstance(reps[0][kk], int | float)]
-            entry[method] = {"mean": {kk: float(np.mean([m[kk] for m in reps])) for kk in keys},
-                             "std": {kk: float(np.std([m[kk] for m in reps])) for kk in keys},
-                             "runs": reps}
-        write_json(results, os.path.join(out_dir, "report.json"))  # after every submodel
+                entry[method] = _summarise(reps)
+                write_json(results, path)
     write_text(tables_markdown(results, methods), os.path.join(out_dir, "tables.md"))
     return results
 
