@@ -2,8 +2,9 @@
 
 On the same uniform random whole-body postures, in one process, it times
 
-* learned Gamma (+ gradient) of all ten submodels: numpy single posture, numba single
-  posture, numpy batch, torch batch on CPU, torch batch on CUDA when present;
+* learned Gamma (+ gradient) of all ten submodels: numpy and numba (float64 and
+  float32) single postures; numpy, numba (both dtypes) and torch batches on CPU, and
+  torch on CUDA when present;
 * :class:`MeshChecker` exact (every pair's mesh distance) and cascade (exact labels);
 * PyBullet ``getClosestPoints`` over the same link pairs (:class:`BulletChecker`);
 
@@ -89,12 +90,18 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     t = _repeat_single(boundary.gamma_and_grad, q)
     rows["learned numpy single (Gamma+grad)"] = {"per_posture_s": float(np.median(t)), **score}
     numba = Boundary.load(models, margin, robot, backend="numba")
-    t = _repeat_single(numba.gamma_and_grad, q)
-    rows["learned numba single (Gamma+grad)"] = {"per_posture_s": float(np.median(t)), **score}
+    numba32 = Boundary.load(models, margin, robot, backend="numba", dtype=np.float32)
+    for name, b in (("", numba), (" float32", numba32)):
+        t = _repeat_single(b.gamma_and_grad, q.astype(b.dtype))
+        rows[f"learned numba single{name} (Gamma+grad)"] = {
+            "per_posture_s": float(np.median(t)), **score}
+    qb32 = qb.astype(np.float32)
     for name, b, data in (("numpy batch", boundary, qb),
-                          ("torch batch cpu", Boundary.load(models, margin, robot,
-                                                            backend="torch",
-                                                            dtype=np.float32), qb)):
+                          ("numba batch", numba, qb),
+                          ("numba batch float32", numba32, qb32),
+                          ("torch batch cpu float32",
+                           Boundary.load(models, margin, robot, backend="torch",
+                                         dtype=np.float32), qb32)):
         g = _throughput(b.gamma, data)
         gg = _throughput(b.gamma_and_grad, data)
         rows[f"learned {name}"] = {"per_posture_s": 1 / g, "postures_per_s": g,

@@ -49,8 +49,8 @@ class Boundary:
     Args:
         networks: per submodel number, its network (mirrored ones may be missing).
         robot: the robot whose joint order and limits define the inputs.
-        backend: "numpy" (default), "numba" (compiled single-posture path; batches use
-            numpy) or "torch" (batches on ``device``; single postures use numpy).
+        backend: "numpy" (default), "numba" (compiled, single postures and batches over
+            all cores) or "torch" (batches on ``device``; single postures use numpy).
         device: torch device for the torch backend ("cpu" or "cuda").
         dtype: np.float64 (default) or np.float32.
         cards: model cards, kept for reference.
@@ -93,7 +93,9 @@ class Boundary:
         self.margins: dict[int, float] = {}
         self.notes: str | None = None
         self._numpy = NumpyKernel(self.weights)
-        self._single = NumbaKernel(self.weights) if backend == "numba" else self._numpy
+        self._numba = NumbaKernel(self.weights) if backend == "numba" else None
+        self._single = self._numba or self._numpy
+        self._batch = self._numba or self._numpy
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
 
     @classmethod
@@ -155,6 +157,9 @@ class Boundary:
         return arr, arr.ndim == 1
 
     def _eval(self, q, grad: bool):
+        if (self._numba is not None and type(q) is np.ndarray and q.dtype == self.dtype
+                and q.shape == (len(self.joint_names),)):
+            return self._numba.single(q, grad)  # checks finiteness inside the kernel
         q, single = self._check(q)
         if single:
             return self._single.single(q, grad)
@@ -164,7 +169,7 @@ class Boundary:
                 g = g.cpu().numpy()
                 d = d.cpu().numpy() if d is not None else None
             return g, d
-        return self._numpy.batch(q, grad)
+        return self._batch.batch(q, grad)
 
     # -- public API ----------------------------------------------------------------------
     def gamma(self, q, flag: bool = False):

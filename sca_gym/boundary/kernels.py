@@ -1,8 +1,9 @@
 """Evaluators of :class:`FusedWeights`: Gamma (N, K) and dGamma/dq (N, K, J).
 
 * :class:`NumpyKernel`: batched matmuls; a dedicated path for one posture.
-* :class:`NumbaKernel`: the same arithmetic as compiled loops, for one posture (the
-  IK and safety-filter inner loop), where numpy's per-call overhead dominates.
+* :class:`NumbaKernel`: the same arithmetic compiled (:mod:`.compiled`), for one
+  posture (the IK, safety-filter and planner inner loop, where numpy's per-call
+  overhead dominates) and for batches over all cores.
 * :class:`TorchKernel`: batched matmuls in torch on CPU or CUDA, analytic gradient
   (no autograd).
 
@@ -70,115 +71,31 @@ class NumpyKernel:
 
 
 class NumbaKernel:
-    """One posture at a time, compiled with numba. The first layer only touches each
-    submodel's own joints (at most 16 of 29), gathered through an index table."""
+    """Compiled kernels (:mod:`sca_gym.boundary.compiled`): one posture, and batches
+    spread over the cores."""
 
     def __init__(self, weights: FusedWeights) -> None:
+        from .compiled import kernels, pack
+
         self.fw = weights
-        self._fn = _numba_single()
-        k, h1, j = weights.w1.shape
-        used = [np.flatnonzero(np.any(weights.w1[i] != 0, axis=0)) for i in range(k)]
-        width = max(len(u) for u in used)
-        self.n_used = np.array([len(u) for u in used], dtype=np.int64)
-        self.used = np.zeros((k, width), dtype=np.int64)
-        self.w1 = np.zeros((k, h1, width), dtype=weights.w1.dtype)
-        for i, u in enumerate(used):
-            self.used[i, :len(u)] = u
-            self.w1[i, :, :len(u)] = weights.w1[i][:, u]
+        self.params, self.ints = pack(weights)
+        fns = kernels()
+        self._single, self._batch = fns["single"], fns["batch"]
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        fw = self.fw
-        gamma = np.empty(fw.n_outputs, dtype=fw.w.dtype)
-        out = np.zeros(fw.w1.shape[::2], dtype=fw.w.dtype)
-        self._fn(q, self.w1, self.used, self.n_used, fw.b1, fw.w2, fw.b2, fw.w3, fw.b3,
-                 fw.w, fw.b, gamma, out, grad)
+        gamma, out, finite = self._single(q, self.params, self.ints, grad)
+        if not finite:
+            raise ValueError("q contains NaN or inf")
         return gamma, (out if grad else None)
 
-
-_NUMBA = None
-
-
-def _numba_single():
-    global _NUMBA
-    if _NUMBA is not None:
-        return _NUMBA
-    try:
-        import numba
-    except ImportError as exc:
-        raise ValueError("backend 'numba' needs numba: pip install numba") from exc
-
-    @numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
-    def tanh(v):  # pragma: no cover
-        # tanh(y) by a [7/6] Pade approximant at y = v/16, then four doublings
-        # tanh(2y) = 2t / (1 + t^2) carried as a fraction p/q: only mul/add and two
-        # divisions, no libm call; within 5e-16 of np.tanh over the real line.
-        y = min(max(v, -19.0), 19.0) * 0.0625
-        y2 = y * y
-        p = y * (135135.0 + y2 * (17325.0 + y2 * (378.0 + y2)))
-        p = p / (135135.0 + y2 * (62370.0 + y2 * (3150.0 + 28.0 * y2)))
-        q = 1.0
-        p, q = 2.0 * p * q, p * p + q * q
-        p, q = 2.0 * p * q, p * p + q * q
-        p, q = 2.0 * p * q, p * p + q * q
-        p, q = 2.0 * p * q, p * p + q * q
-        return p / q
-
-    @numba.njit(cache=True, nogil=True, fastmath=True)
-    def single(q, w1, used, n_used, b1, w2, b2, w3, b3, w, b, gamma, out,
-               grad):  # pragma: no cover
-        k_n, n1, width = w1.shape
-        n2, n3 = w2.shape[1], w3.shape[1]
-        x = np.empty(width, dtype=w1.dtype)
-        h1 = np.empty(n1, dtype=w1.dtype)
-        h2 = np.empty(n2, dtype=w1.dtype)
-        h3 = np.empty(n3, dtype=w1.dtype)
-        g2 = np.empty(n2, dtype=w1.dtype)
-        g1 = np.empty(n1, dtype=w1.dtype)
-        gx = np.empty(width, dtype=w1.dtype)
-        for k in range(k_n):
-            m = n_used[k]
-            for t in range(m):
-                x[t] = q[used[k, t]]
-            for i in range(n1):
-                s = b1[k, i]
-                for t in range(m):
-                    s += w1[k, i, t] * x[t]
-                h1[i] = tanh(s)
-            for i in range(n2):
-                s = b2[k, i]
-                for j in range(n1):
-                    s += w2[k, i, j] * h1[j]
-                h2[i] = tanh(s)
-            acc = b[k]
-            for i in range(n3):
-                s = b3[k, i]
-                for j in range(n2):
-                    s += w3[k, i, j] * h2[j]
-                h3[i] = tanh(s)
-                acc += w[k, i] * h3[i]
-            gamma[k] = acc
-            if not grad:
-                continue
-            g2[:] = 0.0
-            for i in range(n3):
-                g3 = w[k, i] * (1.0 - h3[i] * h3[i])
-                for j in range(n2):
-                    g2[j] += g3 * w3[k, i, j]
-            g1[:] = 0.0
-            for i in range(n2):
-                gi = g2[i] * (1.0 - h2[i] * h2[i])
-                for j in range(n1):
-                    g1[j] += gi * w2[k, i, j]
-            gx[:] = 0.0
-            for i in range(n1):
-                gi = g1[i] * (1.0 - h1[i] * h1[i])
-                for t in range(m):
-                    gx[t] += gi * w1[k, i, t]
-            for t in range(m):
-                out[k, used[k, t]] = gx[t]
-
-    _NUMBA = single
-    return single
+    def batch(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        n, k = len(q), self.fw.n_outputs
+        gamma = np.empty((n, k), dtype=self.params.dtype)
+        out = np.zeros((n, k, q.shape[1]) if grad else (0, k, q.shape[1]),
+                       dtype=self.params.dtype)
+        self._batch(np.ascontiguousarray(q, dtype=self.params.dtype), self.params,
+                    self.ints, grad, gamma, out)
+        return gamma, (out if grad else None)
 
 
 class TorchKernel:

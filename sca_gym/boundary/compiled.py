@@ -1,0 +1,282 @@
+"""Compiled (numba) evaluators of :class:`~sca_gym.boundary.fused.FusedWeights`.
+
+Two kernels over one packed parameter vector (all weights, one contiguous array, so a
+call unboxes four arguments instead of fourteen):
+
+* :func:`single`: one posture, for the IK, safety-filter and planner inner loops. Every
+  layer loop runs over contiguous neuron vectors (``axpy`` and dot products) so LLVM
+  vectorises it; the first layer only touches each submodel's own joints (at most 16 of
+  29). The finite-input check happens inside, saving numpy's per-call overhead.
+* :func:`batch`: postures in blocks of :data:`BLOCK`, the block as the innermost (SIMD)
+  axis, blocks spread over the cores with ``prange``.
+
+``tanh`` is a [7/6] Pade approximant at y = v/16 followed by four doublings
+``tanh(2y) = 2t / (1 + t^2)`` carried as a fraction: multiplies, adds and one
+division, no libm call, so it vectorises; within 5e-16 of ``np.tanh`` in float64. Constants are
+float32 literals (all exact in float32) so that a float32 kernel stays in float32.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .fused import FusedWeights
+
+BLOCK = 32  #: postures per SIMD block in :func:`batch`
+LANES = 32  #: hidden widths are padded to multiples of this (4 AVX registers of float32)
+
+
+def _pad(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    out = np.zeros(shape, dtype=a.dtype)
+    out[tuple(slice(0, n) for n in a.shape)] = a
+    return out
+
+
+def pack(fw: FusedWeights) -> tuple[np.ndarray, np.ndarray]:
+    """``(params, ints)``: every weight in one flat array of ``fw``'s dtype, and the
+    sizes ``K, W, H1, H2, H3, J``, each submodel's number of used joints and their
+    indices (K, W). The first layer is stored per used joint, ``w1t`` (K, W, H1).
+
+    Hidden widths are padded with zero neurons to multiples of :data:`LANES` (50-30-10
+    becomes 64-32-32): a padded neuron has zero weights in and out, so it changes no
+    result, and every vector loop runs without a scalar remainder."""
+    k, n1, n_joints = fw.w1.shape
+    n2, n3 = fw.w2.shape[1], fw.w3.shape[1]
+    p1, p2, p3 = (-(-n // LANES) * LANES for n in (n1, n2, n3))
+    used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
+    width = max(len(u) for u in used)
+    w1t = np.zeros((k, width, p1), dtype=fw.w1.dtype)
+    index = np.zeros((k, width), dtype=np.int64)
+    for i, u in enumerate(used):
+        w1t[i, :len(u), :n1] = fw.w1[i][:, u].T
+        index[i, :len(u)] = u
+    w2, w3 = _pad(fw.w2, (k, p2, p1)), _pad(fw.w3, (k, p3, p2))
+    parts = (w1t, _pad(fw.b1, (k, p1)), w2, _pad(fw.b2, (k, p2)), w3, _pad(fw.b3, (k, p3)),
+             _pad(fw.w, (k, p3)), fw.b, w2.transpose(0, 2, 1), w3.transpose(0, 2, 1))
+    params = np.concatenate([a.ravel() for a in parts])
+    ints = np.concatenate([[k, width, p1, p2, p3, n_joints], [len(u) for u in used],
+                           index.ravel()])
+    return np.ascontiguousarray(params, dtype=fw.w1.dtype), ints.astype(np.int64)
+
+
+_KERNELS: dict | None = None
+
+
+def kernels() -> dict:
+    """The compiled kernels ``{"single": ..., "batch": ...}`` (compiled once, cached
+    on disk by numba)."""
+    global _KERNELS
+    if _KERNELS is None:
+        _KERNELS = _compile()
+    return _KERNELS
+
+
+def _compile() -> dict:  # pragma: no cover - compiled code
+    try:
+        import numba
+    except ImportError as exc:
+        raise ValueError("backend 'numba' needs numba: pip install numba") from exc
+    from numba import float32, prange
+
+    one, two = float32(1.0), float32(2.0)
+
+    # error_model="numpy": no ZeroDivisionError check, which would stop vectorisation;
+    # fast-math without "nnan"/"ninf", which would remove the finiteness check.
+    fast = {"nsz", "arcp", "contract", "afn", "reassoc"}
+    jit = numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy")
+
+    @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", inline="always")
+    def tanh(v):
+        y = min(max(v, float32(-19.0)), float32(19.0)) * float32(0.0625)
+        y2 = y * y
+        # the Pade fraction P/Q carried unreduced through the doublings (one division in
+        # all); the common factor c keeps P and Q near 1 so float32 cannot overflow,
+        # and cancels in the ratio.
+        c = float32(1.0 / 135135.0)
+        p = c * y * (float32(135135.0) + y2 * (float32(17325.0) + y2 * (float32(378.0)
+                                                                        + y2)))
+        q = c * (float32(135135.0) + y2 * (float32(62370.0) + y2 * (float32(3150.0)
+                                                                    + float32(28.0) * y2)))
+        p, q = two * p * q, p * p + q * q
+        p, q = two * p * q, p * p + q * q
+        p, q = two * p * q, p * p + q * q
+        p, q = two * p * q, p * p + q * q
+        return p / q
+
+    @numba.njit(cache=True, nogil=True, inline="always")
+    def unpack(p, ints):
+        k, w, n1, n2, n3 = ints[0], ints[1], ints[2], ints[3], ints[4]
+        o = 0
+        w1t = p[o:o + k * w * n1].reshape((k, w, n1))
+        o += k * w * n1
+        b1 = p[o:o + k * n1].reshape((k, n1))
+        o += k * n1
+        w2 = p[o:o + k * n2 * n1].reshape((k, n2, n1))
+        o += k * n2 * n1
+        b2 = p[o:o + k * n2].reshape((k, n2))
+        o += k * n2
+        w3 = p[o:o + k * n3 * n2].reshape((k, n3, n2))
+        o += k * n3 * n2
+        b3 = p[o:o + k * n3].reshape((k, n3))
+        o += k * n3
+        wo = p[o:o + k * n3].reshape((k, n3))
+        o += k * n3
+        bo = p[o:o + k]
+        n_used = ints[6:6 + k]
+        o += k
+        w2t = p[o:o + k * n1 * n2].reshape((k, n1, n2))
+        o += k * n1 * n2
+        w3t = p[o:o + k * n2 * n3].reshape((k, n2, n3))
+        used = ints[6 + k:6 + k + k * w].reshape((k, w))
+        return w1t, b1, w2, b2, w3, b3, wo, bo, n_used, used, w2t, w3t
+
+    @jit
+    def single(q, p, ints, grad):
+        """Gamma (K,), dGamma/dq (K, J) (or (0, J) without ``grad``) and whether q
+        was finite (nothing is evaluated otherwise)."""
+        w1t, b1, w2, b2, w3, b3, wo, bo, n_used, used, w2t, w3t = unpack(p, ints)
+        k_n, n1, n2, n3, n_j = ints[0], ints[2], ints[3], ints[4], ints[5]
+        gamma = np.empty(k_n, dtype=p.dtype)
+        out = np.zeros((k_n if grad else 0, n_j), dtype=p.dtype)
+        for t in range(n_j):
+            if not np.isfinite(q[t]):
+                return gamma, out, False
+        h1 = np.empty(n1, dtype=p.dtype)
+        h2 = np.empty(n2, dtype=p.dtype)
+        h3 = np.empty(n3, dtype=p.dtype)
+        g1 = np.empty(n1, dtype=p.dtype)
+        g2 = np.empty(n2, dtype=p.dtype)
+        g3 = np.empty(n3, dtype=p.dtype)
+        # every inner loop runs along a contiguous row (axpy), tanh over whole layers
+        for k in range(k_n):
+            h1[:] = b1[k]
+            for t in range(n_used[k]):
+                x = q[used[k, t]]
+                for i in range(n1):
+                    h1[i] += x * w1t[k, t, i]
+            for i in range(n1):
+                h1[i] = tanh(h1[i])
+            h2[:] = b2[k]
+            for j in range(n1):
+                for i in range(n2):
+                    h2[i] += h1[j] * w2t[k, j, i]
+            for i in range(n2):
+                h2[i] = tanh(h2[i])
+            h3[:] = b3[k]
+            for j in range(n2):
+                for i in range(n3):
+                    h3[i] += h2[j] * w3t[k, j, i]
+            acc = bo[k]
+            for i in range(n3):
+                h3[i] = tanh(h3[i])
+                acc += wo[k, i] * h3[i]
+            gamma[k] = acc
+            if not grad:
+                continue
+            for i in range(n3):
+                g3[i] = wo[k, i] * (one - h3[i] * h3[i])
+            g2[:] = 0.0
+            for i in range(n3):
+                for j in range(n2):
+                    g2[j] += g3[i] * w3[k, i, j]
+            for i in range(n2):
+                g2[i] *= one - h2[i] * h2[i]
+            g1[:] = 0.0
+            for i in range(n2):
+                for j in range(n1):
+                    g1[j] += g2[i] * w2[k, i, j]
+            for i in range(n1):
+                g1[i] *= one - h1[i] * h1[i]
+            for t in range(n_used[k]):
+                s = p[0] * float32(0.0)  # a zero of the working precision
+                for i in range(n1):
+                    s += w1t[k, t, i] * g1[i]
+                out[k, used[k, t]] = s
+        return gamma, out, True
+
+    @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", parallel=True)
+    def batch(qs, p, ints, grad, gamma, out):
+        """Fill gamma (N, K) and, with ``grad``, out (N, K, J) (zeros where unused)."""
+        w1t, b1, w2, b2, w3, b3, wo, bo, n_used, used, _, _ = unpack(p, ints)
+        k_n, n1, n2, n3 = ints[0], ints[2], ints[3], ints[4]
+        n = qs.shape[0]
+        for blk in prange((n + BLOCK - 1) // BLOCK):
+            s0 = blk * BLOCK
+            nb = min(BLOCK, n - s0)
+            x = np.zeros(BLOCK, dtype=p.dtype)
+            h1 = np.empty((n1, BLOCK), dtype=p.dtype)
+            h2 = np.empty((n2, BLOCK), dtype=p.dtype)
+            h3 = np.empty((n3, BLOCK), dtype=p.dtype)
+            g1 = np.empty((n1, BLOCK), dtype=p.dtype)
+            g2 = np.empty((n2, BLOCK), dtype=p.dtype)
+            acc = np.empty(BLOCK, dtype=p.dtype)
+            for k in range(k_n):
+                for i in range(n1):
+                    for b in range(BLOCK):
+                        h1[i, b] = b1[k, i]
+                for t in range(n_used[k]):
+                    col = used[k, t]
+                    for b in range(nb):
+                        x[b] = qs[s0 + b, col]
+                    for i in range(n1):
+                        w = w1t[k, t, i]
+                        for b in range(BLOCK):
+                            h1[i, b] += w * x[b]
+                for i in range(n1):
+                    for b in range(BLOCK):
+                        h1[i, b] = tanh(h1[i, b])
+                for i in range(n2):
+                    for b in range(BLOCK):
+                        h2[i, b] = b2[k, i]
+                    for j in range(n1):
+                        w = w2[k, i, j]
+                        for b in range(BLOCK):
+                            h2[i, b] += w * h1[j, b]
+                    for b in range(BLOCK):
+                        h2[i, b] = tanh(h2[i, b])
+                for b in range(BLOCK):
+                    acc[b] = bo[k]
+                for i in range(n3):
+                    for b in range(BLOCK):
+                        h3[i, b] = b3[k, i]
+                    for j in range(n2):
+                        w = w3[k, i, j]
+                        for b in range(BLOCK):
+                            h3[i, b] += w * h2[j, b]
+                    for b in range(BLOCK):
+                        h3[i, b] = tanh(h3[i, b])
+                        acc[b] += wo[k, i] * h3[i, b]
+                for b in range(nb):
+                    gamma[s0 + b, k] = acc[b]
+                if not grad:
+                    continue
+                g2[:] = 0.0
+                for i in range(n3):
+                    for b in range(BLOCK):
+                        acc[b] = wo[k, i] * (one - h3[i, b] * h3[i, b])
+                    for j in range(n2):
+                        w = w3[k, i, j]
+                        for b in range(BLOCK):
+                            g2[j, b] += w * acc[b]
+                g1[:] = 0.0
+                for i in range(n2):
+                    for b in range(BLOCK):
+                        acc[b] = g2[i, b] * (one - h2[i, b] * h2[i, b])
+                    for j in range(n1):
+                        w = w2[k, i, j]
+                        for b in range(BLOCK):
+                            g1[j, b] += w * acc[b]
+                for i in range(n1):
+                    for b in range(BLOCK):
+                        g1[i, b] *= one - h1[i, b] * h1[i, b]
+                for t in range(n_used[k]):
+                    acc[:] = 0.0
+                    for i in range(n1):
+                        w = w1t[k, t, i]
+                        for b in range(BLOCK):
+                            acc[b] += w * g1[i, b]
+                    col = used[k, t]
+                    for b in range(nb):
+                        out[s0 + b, k, col] = acc[b]
+
+    return {"single": single, "batch": batch}
