@@ -35,13 +35,13 @@ def test_bench_checkers_writes_table_json_and_png(model_dir, tmp_path, capsys):
     for name in ("mesh exact", "mesh cascade", "pybullet getClosestPoints",
                  "learned numpy single (Gamma+grad)", "learned numba single (Gamma+grad)",
                  "learned numba single float32 (Gamma+grad)", "learned numpy batch",
-                 "learned numba batch", "learned numba batch float32",
+                 "learned numpy batch float32",
                  "learned torch batch cpu float32"):
         assert rows[name]["per_posture_s"] > 0, name
     assert rows["mesh exact"]["label_accuracy"] == 1.0
     assert rows["mesh cascade"]["label_accuracy"] == 1.0  # cascade labels are exact
     assert rows["learned numpy batch"]["postures_per_s"] > 0
-    assert rows["learned numba batch"]["postures_per_s_with_grad"] > 0
+    assert rows["learned numpy batch float32"]["postures_per_s_with_grad"] > 0
     assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     assert "speed" not in capsys.readouterr().err
 

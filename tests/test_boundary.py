@@ -71,19 +71,12 @@ def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
         g, d = numba.gamma_and_grad(q[i])
         np.testing.assert_allclose(g, ref_g[i], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(d, ref_d[i], rtol=1e-12, atol=1e-12)
-    # the compiled batch kernel (blocks of 32 postures: 64 is two, 45 leaves a ragged one)
-    for n in (64, 45):
-        g, d = numba.gamma_and_grad(q[:n])
-        np.testing.assert_allclose(g, ref_g[:n], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(d, ref_d[:n], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(numba.gamma(q[:n]), ref_g[:n], rtol=1e-12, atol=1e-12)
     numba32 = Boundary(networks, robot, backend="numba", dtype=np.float32)
-    g, d = numba32.gamma_and_grad(q.astype(np.float32))
-    assert g.dtype == d.dtype == np.float32
-    np.testing.assert_allclose(g, ref_g, rtol=1e-4, atol=1e-4)
-    np.testing.assert_allclose(d, ref_d, rtol=1e-4, atol=1e-3)
-    g, d = numba32.gamma_and_grad(q[0].astype(np.float32))
-    np.testing.assert_allclose(g, ref_g[0], rtol=1e-4, atol=1e-4)
+    for i in range(3):  # the float32 kernel stays in float32 (padding and tanh included)
+        g, d = numba32.gamma_and_grad(q[i].astype(np.float32))
+        assert g.dtype == d.dtype == np.float32
+        np.testing.assert_allclose(g, ref_g[i], rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(d, ref_d[i], rtol=1e-4, atol=1e-3)
     bad = q[0].copy()
     bad[7] = np.nan
     with pytest.raises(ValueError, match="NaN"):  # the kernel's own finiteness check

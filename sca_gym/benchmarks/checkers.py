@@ -3,8 +3,8 @@
 On the same uniform random whole-body postures, in one process, it times
 
 * learned Gamma (+ gradient) of all ten submodels: numpy and numba (float64 and
-  float32) single postures; numpy, numba (both dtypes) and torch batches on CPU, and
-  torch on CUDA when present;
+  float32) single postures; numpy (both dtypes) and torch batches on CPU, and torch on
+  CUDA when present;
 * :class:`MeshChecker` exact (every pair's mesh distance) and cascade (exact labels);
 * PyBullet ``getClosestPoints`` over the same link pairs (:class:`BulletChecker`);
 
@@ -97,8 +97,8 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
             "per_posture_s": float(np.median(t)), **score}
     qb32 = qb.astype(np.float32)
     for name, b, data in (("numpy batch", boundary, qb),
-                          ("numba batch", numba, qb),
-                          ("numba batch float32", numba32, qb32),
+                          ("numpy batch float32", Boundary.load(models, margin, robot,
+                                                                dtype=np.float32), qb32),
                           ("torch batch cpu float32",
                            Boundary.load(models, margin, robot, backend="torch",
                                          dtype=np.float32), qb32)):

@@ -49,8 +49,9 @@ class Boundary:
     Args:
         networks: per submodel number, its network (mirrored ones may be missing).
         robot: the robot whose joint order and limits define the inputs.
-        backend: "numpy" (default), "numba" (compiled, single postures and batches over
-            all cores) or "torch" (batches on ``device``; single postures use numpy).
+        backend: "numpy" (default), "numba" (compiled single-posture path; batches use
+            numpy, fastest in float32) or "torch" (batches on ``device``; single
+            postures use numpy).
         device: torch device for the torch backend ("cpu" or "cuda").
         dtype: np.float64 (default) or np.float32.
         cards: model cards, kept for reference.
@@ -95,7 +96,6 @@ class Boundary:
         self._numpy = NumpyKernel(self.weights)
         self._numba = NumbaKernel(self.weights) if backend == "numba" else None
         self._single = self._numba or self._numpy
-        self._batch = self._numba or self._numpy
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
 
     @classmethod
@@ -169,7 +169,7 @@ class Boundary:
                 g = g.cpu().numpy()
                 d = d.cpu().numpy() if d is not None else None
             return g, d
-        return self._batch.batch(q, grad)
+        return self._numpy.batch(q, grad)
 
     # -- public API ----------------------------------------------------------------------
     def gamma(self, q, flag: bool = False):

@@ -1,14 +1,12 @@
 """Compiled (numba) evaluators of :class:`~sca_gym.boundary.fused.FusedWeights`.
 
-Two kernels over one packed parameter vector (all weights, one contiguous array, so a
-call unboxes four arguments instead of fourteen):
-
-* :func:`single`: one posture, for the IK, safety-filter and planner inner loops. Every
-  layer loop runs over contiguous neuron vectors (``axpy`` and dot products) so LLVM
-  vectorises it; the first layer only touches each submodel's own joints (at most 16 of
-  29). The finite-input check happens inside, saving numpy's per-call overhead.
-* :func:`batch`: postures in blocks of :data:`BLOCK`, the block as the innermost (SIMD)
-  axis, blocks spread over the cores with ``prange``.
+One posture at a time, for the IK, safety-filter and planner inner loops, where numpy's
+per-call overhead dominates. All weights sit in one packed vector, so a call unboxes
+four arguments instead of fourteen; every layer loop runs over contiguous, padded neuron
+vectors (``axpy`` and dot products) so LLVM vectorises it; the first layer only touches
+each submodel's own joints (at most 16 of 29); the finite-input check happens inside.
+Batches stay with numpy: a blocked ``prange`` kernel was measured slower here than
+numpy's BLAS matmuls and SIMD tanh in float32.
 
 ``tanh`` is a [7/6] Pade approximant at y = v/16 followed by four doublings
 ``tanh(2y) = 2t / (1 + t^2)`` carried as a fraction: multiplies, adds and one
@@ -22,7 +20,6 @@ import numpy as np
 
 from .fused import FusedWeights
 
-BLOCK = 32  #: postures per SIMD block in :func:`batch`
 LANES = 32  #: hidden widths are padded to multiples of this (4 AVX registers of float32)
 
 
@@ -63,8 +60,8 @@ _KERNELS: dict | None = None
 
 
 def kernels() -> dict:
-    """The compiled kernels ``{"single": ..., "batch": ...}`` (compiled once, cached
-    on disk by numba)."""
+    """The compiled kernels, ``{"single": ...}`` (compiled once, cached on disk by
+    numba)."""
     global _KERNELS
     if _KERNELS is None:
         _KERNELS = _compile()
@@ -76,7 +73,7 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         import numba
     except ImportError as exc:
         raise ValueError("backend 'numba' needs numba: pip install numba") from exc
-    from numba import float32, prange
+    from numba import float32
 
     one, two = float32(1.0), float32(2.0)
 
@@ -194,89 +191,4 @@ def _compile() -> dict:  # pragma: no cover - compiled code
                 out[k, used[k, t]] = s
         return gamma, out, True
 
-    @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", parallel=True)
-    def batch(qs, p, ints, grad, gamma, out):
-        """Fill gamma (N, K) and, with ``grad``, out (N, K, J) (zeros where unused)."""
-        w1t, b1, w2, b2, w3, b3, wo, bo, n_used, used, _, _ = unpack(p, ints)
-        k_n, n1, n2, n3 = ints[0], ints[2], ints[3], ints[4]
-        n = qs.shape[0]
-        for blk in prange((n + BLOCK - 1) // BLOCK):
-            s0 = blk * BLOCK
-            nb = min(BLOCK, n - s0)
-            x = np.zeros(BLOCK, dtype=p.dtype)
-            h1 = np.empty((n1, BLOCK), dtype=p.dtype)
-            h2 = np.empty((n2, BLOCK), dtype=p.dtype)
-            h3 = np.empty((n3, BLOCK), dtype=p.dtype)
-            g1 = np.empty((n1, BLOCK), dtype=p.dtype)
-            g2 = np.empty((n2, BLOCK), dtype=p.dtype)
-            acc = np.empty(BLOCK, dtype=p.dtype)
-            for k in range(k_n):
-                for i in range(n1):
-                    for b in range(BLOCK):
-                        h1[i, b] = b1[k, i]
-                for t in range(n_used[k]):
-                    col = used[k, t]
-                    for b in range(nb):
-                        x[b] = qs[s0 + b, col]
-                    for i in range(n1):
-                        w = w1t[k, t, i]
-                        for b in range(BLOCK):
-                            h1[i, b] += w * x[b]
-                for i in range(n1):
-                    for b in range(BLOCK):
-                        h1[i, b] = tanh(h1[i, b])
-                for i in range(n2):
-                    for b in range(BLOCK):
-                        h2[i, b] = b2[k, i]
-                    for j in range(n1):
-                        w = w2[k, i, j]
-                        for b in range(BLOCK):
-                            h2[i, b] += w * h1[j, b]
-                    for b in range(BLOCK):
-                        h2[i, b] = tanh(h2[i, b])
-                for b in range(BLOCK):
-                    acc[b] = bo[k]
-                for i in range(n3):
-                    for b in range(BLOCK):
-                        h3[i, b] = b3[k, i]
-                    for j in range(n2):
-                        w = w3[k, i, j]
-                        for b in range(BLOCK):
-                            h3[i, b] += w * h2[j, b]
-                    for b in range(BLOCK):
-                        h3[i, b] = tanh(h3[i, b])
-                        acc[b] += wo[k, i] * h3[i, b]
-                for b in range(nb):
-                    gamma[s0 + b, k] = acc[b]
-                if not grad:
-                    continue
-                g2[:] = 0.0
-                for i in range(n3):
-                    for b in range(BLOCK):
-                        acc[b] = wo[k, i] * (one - h3[i, b] * h3[i, b])
-                    for j in range(n2):
-                        w = w3[k, i, j]
-                        for b in range(BLOCK):
-                            g2[j, b] += w * acc[b]
-                g1[:] = 0.0
-                for i in range(n2):
-                    for b in range(BLOCK):
-                        acc[b] = g2[i, b] * (one - h2[i, b] * h2[i, b])
-                    for j in range(n1):
-                        w = w2[k, i, j]
-                        for b in range(BLOCK):
-                            g1[j, b] += w * acc[b]
-                for i in range(n1):
-                    for b in range(BLOCK):
-                        g1[i, b] *= one - h1[i, b] * h1[i, b]
-                for t in range(n_used[k]):
-                    acc[:] = 0.0
-                    for i in range(n1):
-                        w = w1t[k, t, i]
-                        for b in range(BLOCK):
-                            acc[b] += w * g1[i, b]
-                    col = used[k, t]
-                    for b in range(nb):
-                        out[s0 + b, k, col] = acc[b]
-
-    return {"single": single, "batch": batch}
+    return {"single": single}

@@ -3,7 +3,7 @@
 * :class:`NumpyKernel`: batched matmuls; a dedicated path for one posture.
 * :class:`NumbaKernel`: the same arithmetic compiled (:mod:`.compiled`), for one
   posture (the IK, safety-filter and planner inner loop, where numpy's per-call
-  overhead dominates) and for batches over all cores.
+  overhead dominates).
 * :class:`TorchKernel`: batched matmuls in torch on CPU or CUDA, analytic gradient
   (no autograd).
 
@@ -71,30 +71,19 @@ class NumpyKernel:
 
 
 class NumbaKernel:
-    """Compiled kernels (:mod:`sca_gym.boundary.compiled`): one posture, and batches
-    spread over the cores."""
+    """The compiled single-posture kernel (:mod:`sca_gym.boundary.compiled`)."""
 
     def __init__(self, weights: FusedWeights) -> None:
         from .compiled import kernels, pack
 
         self.fw = weights
         self.params, self.ints = pack(weights)
-        fns = kernels()
-        self._single, self._batch = fns["single"], fns["batch"]
+        self._single = kernels()["single"]
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         gamma, out, finite = self._single(q, self.params, self.ints, grad)
         if not finite:
             raise ValueError("q contains NaN or inf")
-        return gamma, (out if grad else None)
-
-    def batch(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        n, k = len(q), self.fw.n_outputs
-        gamma = np.empty((n, k), dtype=self.params.dtype)
-        out = np.zeros((n, k, q.shape[1]) if grad else (0, k, q.shape[1]),
-                       dtype=self.params.dtype)
-        self._batch(np.ascontiguousarray(q, dtype=self.params.dtype), self.params,
-                    self.ints, grad, gamma, out)
         return gamma, (out if grad else None)
 
 
