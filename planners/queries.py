@@ -69,7 +69,8 @@ def generate_queries(robot, counts: dict[str, int] | None = None, seed: int = 0,
                             "straight_line_blocked": blocked, "draws": tries})
         bar.close()
     return {"robot_model": robot.model_name, "seed": seed, "min_blocked": min_blocked,
-            "hold": "home", "code_version": code_version(), "queries": queries}
+            "hold": "home", "learned_margin": learned.margin, "code_version": code_version(),
+            "queries": queries}
 
 
 def load_queries(path: str | None = None) -> dict:

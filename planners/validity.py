@@ -24,7 +24,10 @@ from sca_gym.mesh_checker import MeshChecker
 
 from .motion import LipschitzMotionValidator, SegmentCertifier
 
-DEFAULT_MARGIN = 1.0  # Gamma units; see the README's planning section
+#: Gamma units. Chosen on the committed uniform held-out sets (all ten submodels): at
+#: margin 0 / 1 / 2 / 3, 3.2 / 1.4 / 0.5 / 0.2 % of the collided postures pass as valid,
+#: while 0.5-3.1 % of the free ones are rejected at 2 (README, planning section).
+DEFAULT_MARGIN = 2.0
 
 
 class LearnedValidity:

@@ -199,7 +199,30 @@ def cmd_models(args: argparse.Namespace) -> int:
               f"{u.get('false_free_rate', nan):.4f} | {ref[3]:.3f} / {ref[5]:.3f} |")
     acc, tnr = np.mean(rows, axis=0)
     print(f"| mean | | | | | {acc:.4f} | | {tnr:.4f} | | | 0.990 / 0.995 |")
+    if args.gamma_margins:
+        _print_gamma_margins(boundary, testsets, args.gamma_margins)
     return 0
+
+
+def _print_gamma_margins(boundary, testsets: str, margins: list[float]) -> None:
+    from .learning import gamma_margin_rates
+    from .submodels import SUBMODELS
+
+    print("\nValidity margins on Gamma, uniform held-out sets: collided records passed as "
+          "valid (Gamma > m) / free records rejected (Gamma <= m)")
+    print("| SM | " + " | ".join(f"m = {m:g}" for m in margins) + " |")
+    print("|" + "---|" * (len(margins) + 1))
+    passed, collided = np.zeros(len(margins)), 0
+    for sm in SUBMODELS:
+        r = gamma_margin_rates(boundary, sm.number, os.path.join(
+            testsets, f"sm{sm.number:02d}-uniform.npz"), margins, boundary.margins[sm.number])
+        passed += [x["false_free"] * r["collided"] for x in r["rates"]]
+        collided += r["collided"]
+        print(f"| {sm.number} | " + " | ".join(
+            f"{100 * x['false_free']:.1f} % / {100 * x['rejected_free']:.1f} %"
+            for x in r["rates"]) + " |")
+    print("| all collided | " + " | ".join(f"{100 * v / collided:.1f} %" for v in passed)
+          + " |")
 
 
 def cmd_bench_dataset(args: argparse.Namespace) -> int:
@@ -398,6 +421,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("models", help="the shipped models and their held-out metrics")
     p.add_argument("--models", default="icub_v2_5", help="model set name or folder")
+    p.add_argument("--gamma-margins", type=float, nargs="+", metavar="M",
+                   help="also tabulate validity margins on Gamma: collided passed / free "
+                        "rejected on the uniform held-out sets")
     p.add_argument("--margin", default="1cm")
     p.set_defaults(func=cmd_models)
 

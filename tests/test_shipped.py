@@ -67,3 +67,20 @@ def test_committed_test_sets_are_balanced_and_uniform_as_documented():
         assert np.mean(balanced.label == 0) == pytest.approx(0.5, abs=0.01)
         assert (uniform.source == 0).all() and uniform.config.uniform
         assert balanced.config.seed != uniform.config.seed
+
+
+def test_gamma_margins_trade_false_free_for_rejected_free(robot, capsys):
+    """A validity margin m on Gamma passes fewer collided postures as m grows and
+    rejects more free ones; at m = 0 it is the card's false-free rate."""
+    from sca_gym.cli import main
+    from sca_gym.learning import gamma_margin_rates
+
+    boundary = Boundary.load("icub_v2_5", "1cm", robot)
+    r = gamma_margin_rates(boundary, 2, _testset("uniform", 2), [0.0, 1.0, 2.0])
+    passed = [x["false_free"] for x in r["rates"]]
+    rejected = [x["rejected_free"] for x in r["rates"]]
+    assert passed[0] > passed[1] > passed[2] and rejected[0] < rejected[1] < rejected[2]
+    card = boundary.cards[2]["metrics"]["uniform"]
+    assert passed[0] == pytest.approx(card["false_free_rate"], abs=1e-9)
+    assert main(["models", "--gamma-margins", "0", "2"]) == 0
+    assert "| all collided |" in capsys.readouterr().out

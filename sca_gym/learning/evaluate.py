@@ -44,12 +44,9 @@ def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = 
     return metrics
 
 
-def evaluate_boundary(boundary, number: int, data_path: str,
-                      margin: float | None = None) -> dict:
-    """Metrics of the whole-body :class:`~sca_gym.Boundary` for submodel ``number`` on
-    that submodel's dataset: the records become full postures (other joints at the
-    zero posture the data was drawn at) and go through the fused evaluator, so a
-    mirrored submodel is scored through its partner's network."""
+def _boundary_gamma(boundary, number: int, data_path: str, margin: float | None):
+    """Gamma of submodel ``number`` over its dataset's records as full postures, the
+    truth (collided below ``margin``, default the boundary's) and the dataset."""
     from ..dataset import load_dataset
     from ..dataset.sampler import submodel_postures
     from ..submodels import submodel
@@ -59,7 +56,33 @@ def evaluate_boundary(boundary, number: int, data_path: str,
         raise ValueError(f"{data_path} holds submodel {data.config.submodel}, not {number}")
     q = submodel_postures(boundary.robot, submodel(number), data.features)
     margin = boundary.margin if margin is None else margin
-    metrics = confusion(data.collided(margin), boundary.gamma(q)[:, number - 1])
+    return boundary.gamma(q)[:, number - 1], data.collided(margin), data, margin
+
+
+def gamma_margin_rates(boundary, number: int, data_path: str, gamma_margins,
+                       margin: float | None = None) -> dict:
+    """For each threshold m on Gamma (a validity margin, as the planners use): the share
+    of the collided records with Gamma > m (``false_free``: passed as valid) and of the
+    free ones with Gamma <= m (``rejected_free``)."""
+    gamma, collided, data, margin = _boundary_gamma(boundary, number, data_path, margin)
+    if collided.all() or not collided.any():
+        raise ValueError(f"{data_path} holds a single class at the {margin} m threshold")
+    return {"dataset": data_path, "content_hash": data.content_hash, "margin_m": margin,
+            "collided": int(collided.sum()), "free": int((~collided).sum()),
+            "rates": [{"gamma_margin": float(m),
+                       "false_free": float(np.mean(gamma[collided] > m)),
+                       "rejected_free": float(np.mean(gamma[~collided] <= m))}
+                      for m in gamma_margins]}
+
+
+def evaluate_boundary(boundary, number: int, data_path: str,
+                      margin: float | None = None) -> dict:
+    """Metrics of the whole-body :class:`~sca_gym.Boundary` for submodel ``number`` on
+    that submodel's dataset: the records become full postures (other joints at the
+    zero posture the data was drawn at) and go through the fused evaluator, so a
+    mirrored submodel is scored through its partner's network."""
+    gamma, collided, data, margin = _boundary_gamma(boundary, number, data_path, margin)
+    metrics = confusion(collided, gamma)
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,
                     "margin_m": margin, "network_of": boundary.sources[number]})
     return metrics
