@@ -12,5 +12,5 @@ from .network import HIDDEN, Network
 from .train import TrainConfig, train_model, train_network
 
 __all__ = ["HIDDEN", "BoundaryModel", "Network", "TrainConfig", "check_card", "confusion",
-           "evaluate_boundary", "evaluate_model", "gamma_margin_rates", "load_model", "model_files", "train_model",
-           "train_network"]
+           "evaluate_boundary", "evaluate_model", "gamma_margin_rates", "load_model",
+           "model_files", "train_model", "train_network"]
