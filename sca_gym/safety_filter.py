@@ -41,7 +41,9 @@ class SafetyFilter(gym.ActionWrapper):
 
     Args:
         env: an env exposing ``posture``, ``active_joints``, ``action_scale``.
-        boundary: the learned Gamma; default ``Boundary.load()`` (shipped, 1 cm).
+        boundary: the learned Gamma; default the shipped 1 cm models on the compiled
+            float32 kernel (``Boundary.load(backend="numba", dtype=np.float32)``, the
+            fastest single-posture path; float32 rounding is ~1e-5 in Gamma).
         solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
         margin: keep Gamma >= margin instead of >= 0.
         skip_inactive: skip the QP when the clipped action satisfies every row (exact;
@@ -57,11 +59,13 @@ class SafetyFilter(gym.ActionWrapper):
             if not hasattr(base, name):
                 raise TypeError(f"SafetyFilter needs env.unwrapped.{name} (the robot "
                                 f"posture it filters); {type(base).__name__} has none")
-        self.boundary = boundary or Boundary.load()
+        self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.margin = float(margin)
         self.skip_inactive = skip_inactive
         self._joints = np.asarray(base.active_joints)
+        robot = self.boundary.robot
+        self._lower, self._upper = robot.lower[self._joints], robot.upper[self._joints]
         n = len(self._joints)
         self._H = 2.0 * np.eye(n)
         self._no_eq = (np.zeros((0, n)), np.zeros(0))
@@ -72,14 +76,15 @@ class SafetyFilter(gym.ActionWrapper):
         base = self.env.unwrapped
         scale = float(base.action_scale)
         q = base.posture()
-        lower, upper = self.boundary.robot.lower, self.boundary.robot.upper
         u = np.minimum(np.maximum(a, -1.0), 1.0) * scale
-        J = self._joints
         gamma, grad = self.boundary.gamma_and_grad_unchecked(
-            np.asarray(q, self.boundary.dtype), True)
-        C, d = collision_rows(gamma - self.margin, grad[:, J])
-        lo = np.maximum(lower[J] - q[J], -scale)
-        hi = np.minimum(upper[J] - q[J], scale)
+            q.astype(self.boundary.dtype), True)
+        # rows in float64 whatever the evaluator's precision: the QP back ends want doubles
+        C, d = collision_rows(gamma.astype(np.float64) - self.margin,
+                              grad[:, self._joints].astype(np.float64))
+        q_active = q[self._joints]
+        lo = np.maximum(self._lower - q_active, -scale)
+        hi = np.minimum(self._upper - q_active, scale)
         # The box projection of u is the QP's optimum without the collision rows; when it
         # satisfies them it is the optimum with them too (exact, and most steps).
         boxed = np.minimum(np.maximum(u, lo), hi)

@@ -57,7 +57,8 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
         plot: str | None = None, pictures: str | None = None, progress: bool = True
         ) -> dict:
     """Run the benchmark; returns the report (also written to ``out`` as JSON)."""
-    boundary = Boundary.load(models, model_margin, robot=robot, backend="numba")
+    boundary = Boundary.load(models, model_margin, robot=robot, backend="numba",
+                             dtype=np.float32)  # LearnedCollision's default evaluator
     table = methods(robot, boundary, gamma_margin)
     solvers = [solver] + [s for s in SOLVERS if s != solver]
     iks = {(m, s): DifferentialIK(robot, strategy, solver=s, iterations=it)

@@ -68,7 +68,8 @@ class LearnedCollision(CollisionStrategy):
     """The learned rows of eq. (6), one per submodel.
 
     Args:
-        boundary: the learned Gamma; default ``Boundary.load()`` (shipped, 1 cm).
+        boundary: the learned Gamma; default the shipped 1 cm models on the compiled
+            float32 kernel (the fastest single-posture path).
         margin: rows use Gamma - margin, keeping Gamma >= margin instead of >= 0.
         floor: lower clip of ln(Gamma + 1) (see :func:`collision_rows`).
     """
@@ -77,7 +78,7 @@ class LearnedCollision(CollisionStrategy):
 
     def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
                  floor: float = -1.0) -> None:
-        self.boundary = boundary or Boundary.load()
+        self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
         self.margin, self.floor = margin, floor
         self._C: np.ndarray | None = None
 
@@ -85,7 +86,8 @@ class LearnedCollision(CollisionStrategy):
         # The IK hands over validated joints: skip Boundary's input checks (~10 us).
         gamma, grad = self.boundary.gamma_and_grad_unchecked(
             np.asarray(joints, dtype=self.boundary.dtype), True)
-        C_joints, d = collision_rows(gamma - self.margin, grad, self.floor)
+        C_joints, d = collision_rows(gamma.astype(np.float64) - self.margin, grad,
+                                     self.floor)  # doubles for the QP back ends
         if self._C is None or self._C.shape != (len(d), ik.nv):
             self._C = np.zeros((len(d), ik.nv))
         self._C[:, BASE:] = C_joints
