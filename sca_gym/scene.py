@@ -5,7 +5,10 @@ per process) and answers, for link pairs at the current posture:
 
 * :meth:`lower_bounds`: bounding-sphere bounds for many pairs at once (numpy);
 * :meth:`hull_distance`: convex-hull distance, a lower bound of the mesh distance;
-* :meth:`mesh_distance`: the exact triangle-mesh distance.
+* :meth:`mesh_distance`: the exact triangle-mesh distance;
+* :meth:`vertex_bound`: an upper bound of it, the smallest distance between mesh
+  vertices near the hulls' closest points (any two surface points are at least the
+  mesh distance apart), which lets a label be decided without the exact distance.
 
 FCL reports 0, not a negative penetration depth, for overlapping triangle meshes, so
 every distance here is >= 0 and "in contact" reads as 0.
@@ -24,6 +27,7 @@ from .robot import ICub
 # GJK on the hulls converges to about 1e-6 m; the bound is lowered by this much so that
 # it stays a lower bound of the mesh distance.
 HULL_TOLERANCE = 1e-5
+VERTEX_CANDIDATES = 16  #: vertices per mesh tried by :meth:`CollisionScene.vertex_bound`
 
 
 def _transform(pose: np.ndarray) -> fcl.Transform:
@@ -44,6 +48,8 @@ class CollisionScene:
         self._center = np.array([g.center for g in geoms])
         self._radius = np.array([g.radius for g in geoms])
         self.n_triangles = {g.name: len(g.faces) for g in geoms}
+        self._vertices = [g.vertices for g in geoms]
+        self._trees: dict[int, object] = {}  # per link, built on first use
         # Transforms are pushed to FCL lazily: only objects a query touches pay for it.
         self._stamp = 0
         self._mesh_stamp = np.full(len(geoms), -1)
@@ -74,6 +80,30 @@ class CollisionScene:
         d = fcl.distance(self._placed(self._hull, self._hull_stamp, a),
                          self._placed(self._hull, self._hull_stamp, b))
         return max(float(d) - HULL_TOLERANCE, 0.0)
+
+    def vertex_bound(self, a: int, b: int, k: int = VERTEX_CANDIDATES) -> float:
+        """Upper bound of the mesh distance of links a and b (m): the closest pair among
+        the ``k`` vertices of each mesh nearest to the other hull's closest point."""
+        request = fcl.DistanceRequest(enable_nearest_points=True)
+        result = fcl.DistanceResult()
+        fcl.distance(self._placed(self._hull, self._hull_stamp, a),
+                     self._placed(self._hull, self._hull_stamp, b), request, result)
+        pa, pb = result.nearest_points
+        near_a = self._near_vertices(a, pb, k)
+        near_b = self._near_vertices(b, pa, k)
+        gap = near_a[:, None, :] - near_b[None, :, :]
+        return float(np.sqrt(np.min(np.einsum("ijk,ijk->ij", gap, gap))))
+
+    def _near_vertices(self, link: int, point: np.ndarray, k: int) -> np.ndarray:
+        """World positions of the ``k`` vertices of ``link`` nearest to ``point``."""
+        tree = self._trees.get(link)
+        if tree is None:
+            from scipy.spatial import cKDTree
+
+            tree = self._trees[link] = cKDTree(self._vertices[link])
+        rotation, origin = self.poses[link, :3, :3], self.poses[link, :3, 3]
+        _, index = tree.query((np.asarray(point) - origin) @ rotation, k)
+        return self._vertices[link][np.atleast_1d(index)] @ rotation.T + origin
 
     def mesh_distance(self, a: int, b: int) -> float:
         """Exact distance between the triangle meshes of links a and b (m); 0 on contact."""

@@ -114,6 +114,25 @@ def test_hull_bounds_the_mesh_distance(robot, checker):
             assert hull <= mesh
 
 
+def test_vertex_bound_is_an_upper_bound_and_tight_on_always_near_pairs(robot, checker):
+    """Two mesh vertices are never closer than the meshes: the bound that lets labels
+    skip exact distances holds, and on the pairs that are always a little apart
+    (shoulder vs upper arm, upper arm vs chest) it is within a few millimetres."""
+    scene = checker.scene
+    pairs = [("l_shoulder_1", "l_upper_arm"), ("l_upper_arm", "chest"),
+             ("r_upper_arm", "chest"), ("l_hip_1", "l_upper_leg")]
+    gaps = []
+    for q in robot.sample(6, np.random.default_rng(8)):
+        scene.set_posture(q)
+        for a, b in pairs:
+            ia, ib = scene.index[a], scene.index[b]
+            mesh, upper = scene.mesh_distance(ia, ib), scene.vertex_bound(ia, ib)
+            assert upper >= mesh - 1e-9
+            if scene.hull_distance(ia, ib) >= 0.01:  # where the labels use it
+                gaps.append(upper - mesh)
+    assert gaps and np.median(gaps) < 0.005
+
+
 def test_bad_input(robot, checker):
     with pytest.raises(ValueError, match="shape"):
         checker.distances(np.zeros(30))
