@@ -55,6 +55,18 @@ def cmd_pairs(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_certify_pairs(args: argparse.Namespace) -> int:
+    from .pair_bounds import certify_pairs
+
+    summary = certify_pairs(_robot(args), args.out_dir, step=args.step)
+    for t in summary["pairs"]:
+        print(f"{' - '.join(t['pair']):<28} {', '.join(t['joints']):<34} "
+              f"{t['nodes']:>6} nodes  {100 * t['min_m']:.2f}-{100 * t['max_m']:.2f} cm  "
+              f"slack <= {1e3 * t['max_slack_m']:.1f} mm")
+    print(f"wrote {len(summary['pairs'])} tables")
+    return 0
+
+
 def cmd_symmetry(args: argparse.Namespace) -> int:
     from .symmetry import SYMMETRY_FILE, measure_symmetry
 
@@ -343,6 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exclude pairs <= 3 joints apart closer than 1 cm in this share")
     p.add_argument("--out", help="output JSON (default: the shipped file)")
     p.set_defaults(func=cmd_pairs)
+
+    p = sub.add_parser("certify-pairs", help="tabulate exact distances of pairs moved by "
+                       "two joints (lets labels skip their mesh distances)")
+    p.add_argument("--step", type=float, default=0.01, help="grid step (rad)")
+    p.add_argument("--out-dir", help="folder for pair_bounds.npz/.json (default: shipped)")
+    p.set_defaults(func=cmd_certify_pairs)
 
     p = sub.add_parser("symmetry", help="measure the left/right mirror symmetry")
     p.add_argument("--samples", type=int, default=1000)

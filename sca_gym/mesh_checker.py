@@ -32,6 +32,7 @@ import numpy as np
 
 from .collision_pairs import load_pairs
 from .labels import COLLIDED, NEAR, classify
+from .pair_bounds import load_tables
 from .robot import ICub
 from .scene import CollisionScene
 from .submodels import SUBMODELS
@@ -47,12 +48,18 @@ class MeshChecker:
         pairs_file: checked pairs; default: the file shipped for this robot model.
         cascade: use the bound cascade (True) or brute force over all pairs (False).
         cutoff: distances at or above it need not be exact (see the module docs).
+        tables: certified distance tables of two-joint pairs
+            (:mod:`sca_gym.pair_bounds`) used by labels: a file, None for the shipped
+            one (if any), or False for none.
     """
 
     def __init__(self, robot: ICub | None = None, pairs_file: str | None = None,
-                 cascade: bool = True, cutoff: float = NEAR) -> None:
+                 cascade: bool = True, cutoff: float = NEAR,
+                 tables: str | bool | None = None) -> None:
         self.robot = robot or ICub()
         self.pairs = load_pairs(self.robot, pairs_file)
+        self.tables = {} if tables is False else load_tables(
+            self.robot, tables if isinstance(tables, str) else None)
         self.scene = CollisionScene(self.robot)
         self.cascade = cascade
         self.cutoff = cutoff if cascade else math.inf
@@ -61,6 +68,8 @@ class MeshChecker:
                            np.array([index[b] for _, b in p], dtype=int))
                        for k, p in self.pairs.items()}
         self._fk: dict = {}  # per submodel: batch kinematics of its links, for screening
+        # per submodel: the table of each pair, or None
+        self._tables = {k: [self.tables.get(p) for p in ps] for k, ps in self.pairs.items()}
 
     def sphere_bounds(self, q: np.ndarray, submodel: int) -> tuple[np.ndarray, np.ndarray]:
         """Bounding-sphere lower bounds for a batch, without FCL: ``(bound, pair)``, the
@@ -131,6 +140,17 @@ class MeshChecker:
             if hulls[j] >= min(best_d, limit):
                 break
             i = near[j]
+            table = self._tables[k][i] if levels is not None else None
+            if table is not None:  # a certified range may decide the label outright
+                low, high = table.bounds(scene.q)
+                if high < levels[0]:
+                    best_d, best_i = high, int(i)
+                    break
+                if low >= levels[1] or (best_d < levels[1] and low >= levels[0]):
+                    continue  # cannot change the label
+                if low >= levels[0] and high < levels[1]:
+                    best_d, best_i, limit = min(best_d, high), int(i), levels[0]
+                    continue
             if (levels is not None and levels[0] < levels[1] <= best_d
                     and hulls[j] >= levels[0]):
                 # The pair cannot be collided; if two of its surface points are closer

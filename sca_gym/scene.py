@@ -54,11 +54,13 @@ class CollisionScene:
         self._stamp = 0
         self._mesh_stamp = np.full(len(geoms), -1)
         self._hull_stamp = np.full(len(geoms), -1)
+        self.q = robot.zero()
         self.poses = np.tile(np.eye(4), (len(geoms), 1, 1))
         self.centers = self._center.copy()
 
     def set_posture(self, q: np.ndarray) -> None:
         """Place the links at posture ``q`` (29,), radians, already validated."""
+        self.q = q
         self.poses = self.robot.fixed.link_poses(q, self.links)
         self.centers = np.einsum("lij,lj->li", self.poses[:, :3, :3], self._center)
         self.centers += self.poses[:, :3, 3]
@@ -102,7 +104,9 @@ class CollisionScene:
 
             tree = self._trees[link] = cKDTree(self._vertices[link])
         rotation, origin = self.poses[link, :3, :3], self.poses[link, :3, 3]
-        _, index = tree.query((np.asarray(point) - origin) @ rotation, k)
+        # (a box link has only 8 vertices: ask for no more than there are)
+        _, index = tree.query((np.asarray(point) - origin) @ rotation,
+                              min(k, len(self._vertices[link])))
         return self._vertices[link][np.atleast_1d(index)] @ rotation.T + origin
 
     def mesh_distance(self, a: int, b: int) -> float:

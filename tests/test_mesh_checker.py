@@ -174,3 +174,33 @@ def test_sphere_screen_gives_the_checkers_answer_where_it_decides(robot, checker
         names = checker.pairs[k]
         assert [names[i] for i in pair[far]] == [tuple(p[0]) for p, f in zip(pairs, far,
                                                                           strict=True) if f]
+
+
+def test_pair_tables_bound_the_distance_and_keep_labels_exact(robot, tmp_path):
+    """A pair moved by two joints gets a certified distance range from a grid of exact
+    distances plus the Lipschitz slack; labels that use it equal brute force."""
+    from sca_gym.io import read_npz, write_npz
+    from sca_gym.pair_bounds import certify_pairs, load_tables
+    from sca_gym.scene import CollisionScene
+
+    summary = certify_pairs(robot, str(tmp_path), step=0.15, samples=6, progress=False)
+    assert ["l_hip_1", "l_upper_leg"] in [t["pair"] for t in summary["pairs"]]
+    path = str(tmp_path / "pair_bounds.npz")
+    tables = load_tables(robot, path)
+    scene = CollisionScene(robot)
+    for q in robot.sample(15, np.random.default_rng(4)):
+        scene.set_posture(q)
+        for (a, b), table in tables.items():
+            low, high = table.bounds(q)
+            d = scene.mesh_distance(scene.index[a], scene.index[b])
+            assert low - 1e-9 <= d <= high + 1e-9, (a, b)
+    fast = MeshChecker(robot, tables=path)
+    brute = MeshChecker(robot, cascade=False, tables=False)
+    q = robot.sample(5, np.random.default_rng(6))
+    np.testing.assert_array_equal(fast.labels(q), brute.labels(q))
+
+    arrays = read_npz(path)
+    arrays["model_hash"] = np.array("0" * 64)
+    write_npz(path, **arrays)
+    with pytest.raises(ValueError, match="certify-pairs"):
+        MeshChecker(robot, tables=path)
