@@ -105,10 +105,11 @@ class DifferentialIK:
 
     # -- kinematics at the current configuration ---------------------------------------
     def _update(self, qf: np.ndarray, need_com: bool) -> None:
+        # Joint placements and Jacobians once; frames are placed on demand (the model
+        # has ~200 frames, a task uses 4) and the CoM reuses the joint Jacobians.
         pin.computeJointJacobians(self.model, self.data, qf)
-        pin.updateFramePlacements(self.model, self.data)
         if need_com:
-            self._jcom = pin.jacobianCenterOfMass(self.model, self.data, qf, False)
+            self._jcom = pin.jacobianCenterOfMass(self.model, self.data, False)
             self._com = self.data.com[0]
 
     def frame_jacobian(self, frame: str) -> np.ndarray:
@@ -118,7 +119,8 @@ class DifferentialIK:
                                     pin.LOCAL_WORLD_ALIGNED)[:, self._iv]
 
     def frame_placement(self, frame: str) -> pin.SE3:
-        return self.data.oMf[self.kin.frame_id(frame)]
+        """World placement of ``frame`` at the last configuration."""
+        return pin.updateFramePlacement(self.model, self.data, self.kin.frame_id(frame))
 
     # -- solve ----------------------------------------------------------------------------
     def check_configuration(self, q: object) -> np.ndarray:
@@ -169,6 +171,8 @@ class DifferentialIK:
         """All task rows (3T, 35) and errors (3T,) at ``qf``, in task order."""
         model, data, lwa = self.model, self.data, pin.LOCAL_WORLD_ALIGNED
         self._update(qf, plan.need_com)
+        for fid in plan.frame_ids:
+            pin.updateFramePlacement(model, data, fid)
         blocks = [pin.getFrameJacobian(model, data, fid, lwa) for fid in plan.frame_ids]
         if plan.need_com:
             blocks.append(self._jcom)
