@@ -23,6 +23,18 @@ def write_text(text: str, path: str) -> None:
     os.replace(tmp, path)
 
 
+def read_json(path: str, remedy: str) -> dict | None:
+    """The JSON object in ``path``, None when the file does not exist; ValueError with
+    ``remedy`` (what to do) when it exists but cannot be read."""
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path} cannot be read ({exc}); {remedy}") from exc
+
+
 def write_json(data: dict, path: str) -> None:
     """Write ``data`` as indented JSON, atomically."""
     write_text(json.dumps(data, indent=1) + "\n", path)

@@ -162,5 +162,8 @@ def test_bad_input_is_refused_and_nothing_is_lost(tmp_path, reference):
         locked.chmod(0o700)
     with pytest.raises(ValueError, match="no manifest"):
         load_dataset(str(tmp_path / "notes"))
+    (tmp_path / "notes" / "manifest.json").write_text('{"format": "sca-gym-data')  # cut
+    with pytest.raises(ValueError, match="cannot be read.*not a readable dataset manifest"):
+        load_dataset(str(tmp_path / "notes"))
     with pytest.raises(ValueError, match="unknown backend"):
         generate_dataset(SMALL, str(tmp_path / "x"), backend="spark", **QUIET)

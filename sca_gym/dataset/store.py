@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io import read_npz, write_json, write_npz
+from ..io import read_json, read_npz, write_json, write_npz
 from .config import DatasetConfig
 
 MANIFEST = "manifest.json"
@@ -80,14 +80,10 @@ def read_chunk(folder: str, config: DatasetConfig, index: int, dim: int) -> dict
 def read_manifest(folder: str) -> dict | None:
     """The manifest of a dataset folder, None when there is none."""
     path = os.path.join(folder, MANIFEST)
-    if not os.path.exists(path):
+    manifest = read_json(path, "it is not a readable dataset manifest: move it away or "
+                               "choose another folder")
+    if manifest is None:
         return None
-    try:
-        with open(path) as fh:
-            manifest = json.load(fh)
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path} is not a readable dataset manifest ({exc}); move it "
-                         f"away or choose another folder") from exc
     if manifest.get("format") != FORMAT:
         raise ValueError(f"{path} is not an sca-gym dataset manifest (format "
                          f"{manifest.get('format')!r}, expected {FORMAT!r})")

@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..dataset import load_dataset
-from ..io import write_json, write_text
+from ..io import read_json, write_json, write_text
 from ..submodels import SUBMODELS
 from . import paper
 from .evaluate import median_eval_seconds
@@ -62,14 +62,9 @@ def _settings(repetitions, test_size, kernel_size, margin, config) -> dict:
 def _resume(path: str, settings: dict) -> dict:
     """The results of an earlier run into the same folder, or a fresh skeleton; an
     earlier run with other settings is refused rather than mixed in."""
-    if not os.path.exists(path):
+    results = read_json(path, "move it away to start the report afresh")
+    if results is None:
         return {**settings, "submodels": {}}
-    try:
-        with open(path) as fh:
-            results = json.load(fh)
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path} exists but cannot be read ({exc}); move it away to "
-                         f"start the report afresh") from exc
     old = {k: results.get(k) for k in settings}
     if old != settings:
         diff = sorted(k for k in settings if old[k] != settings[k])
