@@ -25,6 +25,7 @@ no penetration depth for triangle meshes.
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Iterable
 
@@ -38,6 +39,8 @@ from .scene import CollisionScene
 from .submodels import SUBMODELS
 
 __all__ = ["COLLIDED", "NEAR", "MeshChecker"]
+
+SPHERE, HULL = 0, 1  #: which lower bound keys a pair in the branch and bound
 
 
 class MeshChecker:
@@ -133,36 +136,43 @@ class MeshChecker:
         if near.size == 0:
             best = int(np.argmin(spheres))
             return float(spheres[best]), best
-        hulls = np.array([scene.hull_distance(ia[i], ib[i]) for i in near])
-        order = np.argsort(hulls)
+        # Best-first branch and bound: a pair enters keyed by its sphere bound; popped,
+        # it gets its hull bound and re-enters; popped again, it is decided (table,
+        # vertex bound or exact distance). It is left out once its key reaches
+        # min(best exact distance, limit), so hulls are only computed where they matter.
+        heap = [(float(spheres[i]), SPHERE, int(i)) for i in near]
+        heapq.heapify(heap)
+        hulls: dict[int, float] = {}
         best_d, best_i, limit = math.inf, -1, self.cutoff
-        for j in order:
-            if hulls[j] >= min(best_d, limit):
-                break
-            i = near[j]
+        while heap and heap[0][0] < min(best_d, limit):
+            key, stage, i = heapq.heappop(heap)
             table = self._tables[k][i] if levels is not None else None
             if table is not None:  # a certified range may decide the label outright
                 low, high = table.bounds(scene.q)
                 if high < levels[0]:
-                    best_d, best_i = high, int(i)
+                    best_d, best_i = high, i
                     break
                 if low >= levels[1] or (best_d < levels[1] and low >= levels[0]):
+                    hulls[i] = max(hulls.get(i, 0.0), low)  # its bound if nothing is near
                     continue  # cannot change the label
                 if low >= levels[0] and high < levels[1]:
-                    best_d, best_i, limit = min(best_d, high), int(i), levels[0]
+                    best_d, best_i, limit = min(best_d, high), i, levels[0]
                     continue
-            if (levels is not None and levels[0] < levels[1] <= best_d
-                    and hulls[j] >= levels[0]):
+            if stage == SPHERE:
+                hulls[i] = scene.hull_distance(ia[i], ib[i])
+                heapq.heappush(heap, (hulls[i], HULL, i))
+                continue
+            if levels is not None and levels[0] < levels[1] <= best_d and key >= levels[0]:
                 # The pair cannot be collided; if two of its surface points are closer
                 # than ``near``, it is near, with no exact distance needed (the vertex
                 # bound stands in for it: only the label is asked for).
                 upper = scene.vertex_bound(ia[i], ib[i])
                 if upper < levels[1]:
-                    best_d, best_i, limit = upper, int(i), levels[0]
+                    best_d, best_i, limit = upper, i, levels[0]
                     continue
             d = scene.mesh_distance(ia[i], ib[i])
             if d < best_d:
-                best_d, best_i = d, int(i)
+                best_d, best_i = d, i
             if levels is not None:
                 if best_d < levels[0]:
                     break
@@ -172,7 +182,8 @@ class MeshChecker:
             return best_d, best_i
         # Nothing closer than the cutoff: report the smallest lower bound known.
         bounds = spheres.copy()
-        bounds[near] = hulls
+        for i, h in hulls.items():
+            bounds[i] = max(bounds[i], h)
         if best_i >= 0:
             bounds[best_i] = best_d
         best = int(np.argmin(bounds))
