@@ -57,6 +57,7 @@ class CollisionScene:
         self.q = robot.zero()
         self.poses = np.tile(np.eye(4), (len(geoms), 1, 1))
         self.centers = self._center.copy()
+        self._transforms: dict[int, fcl.Transform] = {}
 
     def set_posture(self, q: np.ndarray) -> None:
         """Place the links at posture ``q`` (29,), radians, already validated."""
@@ -65,16 +66,21 @@ class CollisionScene:
         self.centers = np.einsum("lij,lj->li", self.poses[:, :3, :3], self._center)
         self.centers += self.poses[:, :3, 3]
         self._stamp += 1
+        self._transforms: dict[int, fcl.Transform] = {}
 
     def _placed(self, objects: list, stamps: np.ndarray, i: int):
         if stamps[i] != self._stamp:
-            objects[i].setTransform(_transform(self.poses[i]))
+            tf = self._transforms.get(i)
+            if tf is None:  # one Transform per link and posture, for hull and mesh
+                tf = self._transforms[i] = _transform(self.poses[i])
+            objects[i].setTransform(tf)
             stamps[i] = self._stamp
         return objects[i]
 
     def lower_bounds(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Bounding-sphere lower bounds of the distance for pairs (a[k], b[k]) (m)."""
-        gap = np.linalg.norm(self.centers[a] - self.centers[b], axis=1)
+        gap = self.centers[a] - self.centers[b]
+        gap = np.sqrt(np.einsum("ij,ij->i", gap, gap))
         return np.maximum(gap - self._radius[a] - self._radius[b], 0.0)
 
     def hull_distance(self, a: int, b: int) -> float:
