@@ -14,7 +14,9 @@ values but the same shapes, so each back end keeps its workspace between calls:
 * ``"osqp"``: OSQP (ADMM, sparse). The matrices are stored with a full (dense) sparsity
   pattern so that new values go in with ``update(Px=..., Ax=...)`` instead of a new
   setup; OSQP still re-factorises on every value change. Warm-started from the last x.
-* ``"daqp"``: DAQP, a dual active-set solver for small dense problems (the fastest here).
+* ``"daqp"``: DAQP, a dual active-set solver for small dense problems (the fastest here);
+  inequality rows implied by the bounds are left out (:func:`implied_by_bounds`), which
+  for the IK's collision rows is most of them far from the boundary.
 * ``"proxsuite"``: ProxQP's dense back end, warm-started.
 
 A failed or infeasible solve returns ``QPResult(x=None, ok=False, status=...)``; callers
@@ -37,6 +39,14 @@ class QPResult:
     x: np.ndarray | None
     ok: bool
     status: str
+
+
+def implied_by_bounds(C: np.ndarray, d: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray) -> np.ndarray:
+    """Which rows of ``C x <= d`` (m,) every x in the box [lower, upper] satisfies:
+    ``max_box C_i x = sum_j max(C_ij l_j, C_ij u_j) <= d_i``. Such rows are redundant,
+    so dropping them leaves the feasible set, and the optimum, unchanged."""
+    return np.maximum(C * lower, C * upper).sum(axis=1) <= d
 
 
 class QPSolver:
@@ -65,6 +75,9 @@ class DAQPSolver(QPSolver):
 
     def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
         n, m_eq = H.shape[0], A_eq.shape[0]
+        if len(d):  # rows that hold everywhere in the box change nothing: leave them out
+            keep = ~implied_by_bounds(C, d, lower, upper)
+            C, d = C[keep], d[keep]
         A = np.vstack([A_eq, C]) if m_eq else np.ascontiguousarray(C)
         bu = np.concatenate([upper, b_eq, d])
         bl = np.concatenate([lower, b_eq, np.full(C.shape[0], -1e30)])

@@ -59,6 +59,22 @@ def test_qp_back_ends_agree_and_report_infeasible_problems():
         make_solver("cvxgen")
 
 
+def test_rows_implied_by_the_bounds_are_redundant():
+    """DAQP leaves out rows every point of the box satisfies; the optimum is the same
+    as OSQP's with every row, and a row that can bind is kept."""
+    from sca_gym.qp import implied_by_bounds
+
+    rng = np.random.default_rng(5)
+    H, g, A, b, C, d, lo, hi = _random_qp(rng)
+    slack = np.maximum(C * lo, C * hi).sum(axis=1)
+    d = np.where(np.arange(10) < 6, slack + 0.1, d)  # six redundant rows, four not
+    assert implied_by_bounds(C, d, lo, hi).tolist() == [True] * 6 + [False] * 4
+    a = make_solver("daqp").solve(H, g, A, b, C, d, lo, hi)
+    c = make_solver("osqp").solve(H, g, A, b, C, d, lo, hi)
+    np.testing.assert_allclose(a.x, c.x, atol=1e-4)
+    assert np.all(C @ a.x <= d + 1e-8)
+
+
 def test_osqp_workspace_is_updated_not_rebuilt():
     rng = np.random.default_rng(1)
     solver = make_solver("osqp")
