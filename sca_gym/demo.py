@@ -49,17 +49,20 @@ def run_demo(robot: ICub, trials: int = 50, out: str = "demo_output") -> int:
     t = time.perf_counter()
     truth = checker.labels(q, collided=boundary.margin) == LABEL_COLLIDED
     dt_mesh = (time.perf_counter() - t) / len(q)
-    boundary.gamma_and_grad(q[0])
+    compiled = Boundary.load(robot=robot, backend="numba", dtype=np.float32)
+    q32 = q.astype(np.float32)
+    compiled.gamma_and_grad(q32[0])  # compile (or load numba's cache) outside the timing
     t = time.perf_counter()
-    for x in q:
-        boundary.gamma_and_grad(x)
+    for x in q32:
+        compiled.gamma_and_grad(x)
     dt_nn = (time.perf_counter() - t) / len(q)
     learned = boundary.gamma(q) < 0
     print(f"\n50 uniform random postures: {int(truth.any(1).sum())} collided (mesh), "
           f"{int(learned.any(1).sum())} by Gamma; per-submodel labels agree on "
           f"{100 * np.mean(truth == learned):.1f} %")
     print(f"whole-body label: mesh cascade {dt_mesh * 1e3:.2f} ms, Gamma + gradient of all "
-          f"ten submodels {dt_nn * 1e6:.1f} us ({dt_mesh / dt_nn:.0f}x faster)")
+          f"ten submodels {dt_nn * 1e6:.1f} us (compiled float32 kernel, "
+          f"{dt_mesh / dt_nn:.0f}x faster)")
 
     from .benchmarks.ik import run
 
