@@ -71,6 +71,11 @@ class MeshChecker:
                            np.array([index[b] for _, b in p], dtype=int))
                        for k, p in self.pairs.items()}
         self._fk: dict = {}  # per submodel: batch kinematics of its links, for screening
+        # every submodel's pairs end to end: sphere bounds in one numpy call per posture
+        ends = np.cumsum([0] + [len(a) for a, _ in self._pairs.values()])
+        self._slices = {k: slice(ends[j], ends[j + 1]) for j, k in enumerate(self._pairs)}
+        self._all_a = np.concatenate([a for a, _ in self._pairs.values()])
+        self._all_b = np.concatenate([b for _, b in self._pairs.values()])
         # per submodel: the table of each pair, or None
         self._tables = {k: [self.tables.get(p) for p in ps] for k, ps in self.pairs.items()}
 
@@ -115,8 +120,8 @@ class MeshChecker:
         return [int(k) for k in chosen]
 
     # -- one posture -------------------------------------------------------------------
-    def _submodel_distance(self, k: int, levels: tuple[float, float] | None = None
-                           ) -> tuple[float, int]:
+    def _submodel_distance(self, k: int, levels: tuple[float, float] | None = None,
+                           spheres: np.ndarray | None = None) -> tuple[float, int]:
         """(distance, pair index) of submodel k at the scene's current posture.
 
         With ``levels = (collided, near)`` only the label must come out exact: a pair
@@ -131,7 +136,8 @@ class MeshChecker:
             d = [scene.mesh_distance(a, b) for a, b in zip(ia, ib, strict=True)]
             best = int(np.argmin(d))
             return d[best], best
-        spheres = scene.lower_bounds(ia, ib)
+        if spheres is None:
+            spheres = scene.lower_bounds(ia, ib)
         near = np.flatnonzero(spheres < self.cutoff)
         if near.size == 0:
             best = int(np.argmin(spheres))
@@ -192,9 +198,11 @@ class MeshChecker:
     def _query(self, q: np.ndarray, chosen: list[int],
                levels: tuple[float, float] | None = None) -> tuple[np.ndarray, list]:
         self.scene.set_posture(q)
+        spheres = self.scene.lower_bounds(self._all_a, self._all_b) if self.cascade else None
         dist, pairs = np.empty(len(chosen)), []
         for j, k in enumerate(chosen):
-            dist[j], i = self._submodel_distance(k, levels)
+            dist[j], i = self._submodel_distance(
+                k, levels, None if spheres is None else spheres[self._slices[k]])
             pairs.append(self.pairs[k][i])
         return dist, pairs
 

@@ -87,13 +87,19 @@ class PairTable:
     radii: np.ndarray     # (n,) r_j (m)
     distance: np.ndarray  # grid of exact distances at the cell centres (m)
 
+    def __post_init__(self) -> None:
+        # plain floats for bounds(): a handful of numpy calls on 2-vectors cost more
+        self._axes = [(int(i), float(lo), float(h), float(r), n) for i, lo, h, r, n in zip(
+            self.index, self.lower, self.step, self.radii, self.distance.shape, strict=True)]
+
     def bounds(self, q: np.ndarray) -> tuple[float, float]:
         """Certified ``(lower, upper)`` of the pair's distance at posture ``q`` (29,)."""
-        theta = q[self.index]
-        cell = np.clip(((theta - self.lower) // self.step).astype(int), 0,
-                       np.array(self.distance.shape) - 1)
-        node = self.lower + (cell + 0.5) * self.step
-        slack = float(self.radii @ np.abs(theta - node))
+        cell, slack = [], 0.0
+        for i, lo, h, r, n in self._axes:
+            theta = float(q[i])
+            c = min(max(int((theta - lo) // h), 0), n - 1)
+            cell.append(c)
+            slack += r * abs(theta - (lo + (c + 0.5) * h))
         d = float(self.distance[tuple(cell)])
         return max(d - slack, 0.0), d + slack
 
