@@ -120,9 +120,10 @@ class MeshChecker:
         return [int(k) for k in chosen]
 
     # -- one posture -------------------------------------------------------------------
-    def _submodel_distance(self, k: int, levels: tuple[float, float] | None = None,
-                           spheres: np.ndarray | None = None) -> tuple[float, int]:
-        """(distance, pair index) of submodel k at the scene's current posture.
+    def _submodel_distance(self, k: int, levels: tuple[float, float] | None,
+                           spheres: np.ndarray | None) -> tuple[float, int]:
+        """(distance, pair index) of submodel k at the scene's current posture, given its
+        pairs' sphere bounds (None for brute force).
 
         With ``levels = (collided, near)`` only the label must come out exact: a pair
         whose hull bound is at least ``collided`` and whose vertex upper bound is below
@@ -136,8 +137,6 @@ class MeshChecker:
             d = [scene.mesh_distance(a, b) for a, b in zip(ia, ib, strict=True)]
             best = int(np.argmin(d))
             return d[best], best
-        if spheres is None:
-            spheres = scene.lower_bounds(ia, ib)
         near = np.flatnonzero(spheres < self.cutoff)
         if near.size == 0:
             best = int(np.argmin(spheres))
