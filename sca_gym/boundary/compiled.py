@@ -2,11 +2,16 @@
 
 One posture at a time, for the IK, safety-filter and planner inner loops, where numpy's
 per-call overhead dominates. All weights sit in one packed vector, so a call unboxes
-four arguments instead of fourteen; every layer loop runs over contiguous, padded neuron
-vectors (``axpy`` and dot products) so LLVM vectorises it; the first layer only touches
-each submodel's own joints (at most 16 of 29); the finite-input check happens inside.
-Batches stay with numpy: a blocked ``prange`` kernel was measured slower here than
-numpy's BLAS matmuls and SIMD tanh in float32.
+four arguments instead of fourteen, and each layer is stored once, input-major
+``(K, n_in, n_out)``: the forward pass reads it as ``h += x_j W[j, :]`` (contiguous
+rows, four at a time so the accumulator is loaded and stored once per four rows) and
+the backward pass reads the same rows as dot products ``g_j = W[j, :] . g``, four at a
+time, while they are still in L1 from the forward pass (a second, transposed copy
+would double the weights streamed from L2 per posture). Hidden widths are padded to
+multiples of :data:`LANES`, so no loop has a scalar remainder; the first layer only
+touches each submodel's own joints (at most 16 of 29); the finite-input check happens
+inside. Batches stay with numpy: a blocked ``prange`` kernel was measured slower here
+than numpy's BLAS matmuls and SIMD tanh in float32.
 
 ``tanh`` is a [7/6] Pade approximant at y = v/16 followed by four doublings
 ``tanh(2y) = 2t / (1 + t^2)`` carried as a fraction: multiplies, adds and one
@@ -20,7 +25,8 @@ import numpy as np
 
 from .fused import FusedWeights
 
-LANES = 32  #: hidden widths are padded to multiples of this (4 AVX registers of float32)
+LANES = 8  #: hidden widths are padded to multiples of this (one AVX register of float32)
+ROWS = 4  #: weight rows per pass in the layer loops (the used joints are padded to it)
 
 
 def _pad(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -29,28 +35,34 @@ def _pad(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return out
 
 
+def _round_up(n: int, m: int) -> int:
+    return -(-n // m) * m
+
+
 def pack(fw: FusedWeights) -> tuple[np.ndarray, np.ndarray]:
     """``(params, ints)``: every weight in one flat array of ``fw``'s dtype, and the
     sizes ``K, W, H1, H2, H3, J``, each submodel's number of used joints and their
-    indices (K, W). The first layer is stored per used joint, ``w1t`` (K, W, H1).
+    indices (K, W). Layers are stored input-major: ``w1t`` (K, W, H1) over the used
+    joints, ``w2t`` (K, H1, H2), ``w3t`` (K, H2, H3).
 
     Hidden widths are padded with zero neurons to multiples of :data:`LANES` (50-30-10
-    becomes 64-32-32): a padded neuron has zero weights in and out, so it changes no
-    result, and every vector loop runs without a scalar remainder."""
+    becomes 56-32-16) and the used joints with zero-weight entries to a multiple of
+    :data:`ROWS`: a padded neuron or joint has zero weights in and out, so it changes no
+    result, and every loop runs without a remainder."""
     k, n1, n_joints = fw.w1.shape
     n2, n3 = fw.w2.shape[1], fw.w3.shape[1]
-    p1, p2, p3 = (-(-n // LANES) * LANES for n in (n1, n2, n3))
+    p1, p2, p3 = (_round_up(n, LANES) for n in (n1, n2, n3))
     used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
-    width = max(len(u) for u in used)
+    width = _round_up(max(len(u) for u in used), ROWS)
     w1t = np.zeros((k, width, p1), dtype=fw.w1.dtype)
-    index = np.zeros((k, width), dtype=np.int64)
+    index = np.zeros((k, width), dtype=np.int64)  # padding reads joint 0, weight 0
     for i, u in enumerate(used):
         w1t[i, :len(u), :n1] = fw.w1[i][:, u].T
         index[i, :len(u)] = u
-    w2, w3 = _pad(fw.w2, (k, p2, p1)), _pad(fw.w3, (k, p3, p2))
-    parts = (w1t, _pad(fw.b1, (k, p1)), w2, _pad(fw.b2, (k, p2)), w3, _pad(fw.b3, (k, p3)),
-             _pad(fw.w, (k, p3)), fw.b, w2.transpose(0, 2, 1), w3.transpose(0, 2, 1))
-    params = np.concatenate([a.ravel() for a in parts])
+    parts = (w1t, _pad(fw.b1, (k, p1)), _pad(fw.w2, (k, p2, p1)).transpose(0, 2, 1),
+             _pad(fw.b2, (k, p2)), _pad(fw.w3, (k, p3, p2)).transpose(0, 2, 1),
+             _pad(fw.b3, (k, p3)), _pad(fw.w, (k, p3)), fw.b)
+    params = np.concatenate([np.ascontiguousarray(a).ravel() for a in parts])
     ints = np.concatenate([[k, width, p1, p2, p3, n_joints], [len(u) for u in used],
                            index.ravel()])
     return np.ascontiguousarray(params, dtype=fw.w1.dtype), ints.astype(np.int64)
@@ -100,6 +112,27 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         p, q = two * p * q, p * p + q * q
         return p / q
 
+    @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", inline="always")
+    def axpy_rows(acc, x, w, k, n_in, n_out):
+        """acc[i] += sum_j x[j] w[k, j, i], ROWS rows of w per pass over acc."""
+        for j in range(0, n_in, 4):
+            a0, a1, a2, a3 = x[j], x[j + 1], x[j + 2], x[j + 3]
+            for i in range(n_out):
+                acc[i] += (a0 * w[k, j, i] + a1 * w[k, j + 1, i]) + (
+                    a2 * w[k, j + 2, i] + a3 * w[k, j + 3, i])
+
+    @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", inline="always")
+    def dot_rows(out, g, w, k, n_rows, n_in):
+        """out[j] = sum_i w[k, j, i] g[i] (the transpose of axpy_rows), ROWS at a time."""
+        for j in range(0, n_rows, 4):
+            s0 = s1 = s2 = s3 = g[0] * float32(0.0)  # zeros of the working precision
+            for i in range(n_in):
+                s0 += w[k, j, i] * g[i]
+                s1 += w[k, j + 1, i] * g[i]
+                s2 += w[k, j + 2, i] * g[i]
+                s3 += w[k, j + 3, i] * g[i]
+            out[j], out[j + 1], out[j + 2], out[j + 3] = s0, s1, s2, s3
+
     @numba.njit(cache=True, nogil=True, inline="always")
     def unpack(p, ints):
         k, w, n1, n2, n3 = ints[0], ints[1], ints[2], ints[3], ints[4]
@@ -108,61 +141,51 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         o += k * w * n1
         b1 = p[o:o + k * n1].reshape((k, n1))
         o += k * n1
-        w2 = p[o:o + k * n2 * n1].reshape((k, n2, n1))
-        o += k * n2 * n1
+        w2t = p[o:o + k * n1 * n2].reshape((k, n1, n2))
+        o += k * n1 * n2
         b2 = p[o:o + k * n2].reshape((k, n2))
         o += k * n2
-        w3 = p[o:o + k * n3 * n2].reshape((k, n3, n2))
-        o += k * n3 * n2
+        w3t = p[o:o + k * n2 * n3].reshape((k, n2, n3))
+        o += k * n2 * n3
         b3 = p[o:o + k * n3].reshape((k, n3))
         o += k * n3
         wo = p[o:o + k * n3].reshape((k, n3))
-        o += k * n3
-        bo = p[o:o + k]
+        bo = p[o + k * n3:o + k * n3 + k]
         n_used = ints[6:6 + k]
-        o += k
-        w2t = p[o:o + k * n1 * n2].reshape((k, n1, n2))
-        o += k * n1 * n2
-        w3t = p[o:o + k * n2 * n3].reshape((k, n2, n3))
         used = ints[6 + k:6 + k + k * w].reshape((k, w))
-        return w1t, b1, w2, b2, w3, b3, wo, bo, n_used, used, w2t, w3t
+        return w1t, b1, w2t, b2, w3t, b3, wo, bo, n_used, used
 
     @jit
     def single(q, p, ints, grad):
         """Gamma (K,), dGamma/dq (K, J) (or (0, J) without ``grad``) and whether q
         was finite (nothing is evaluated otherwise)."""
-        w1t, b1, w2, b2, w3, b3, wo, bo, n_used, used, w2t, w3t = unpack(p, ints)
-        k_n, n1, n2, n3, n_j = ints[0], ints[2], ints[3], ints[4], ints[5]
+        w1t, b1, w2t, b2, w3t, b3, wo, bo, n_used, used = unpack(p, ints)
+        k_n, width, n1, n2, n3, n_j = ints[0], ints[1], ints[2], ints[3], ints[4], ints[5]
         gamma = np.empty(k_n, dtype=p.dtype)
         out = np.zeros((k_n if grad else 0, n_j), dtype=p.dtype)
         for t in range(n_j):
             if not np.isfinite(q[t]):
                 return gamma, out, False
+        x = np.empty(width, dtype=p.dtype)  # the used joints; their gradient on the way back
         h1 = np.empty(n1, dtype=p.dtype)
         h2 = np.empty(n2, dtype=p.dtype)
         h3 = np.empty(n3, dtype=p.dtype)
         g1 = np.empty(n1, dtype=p.dtype)
         g2 = np.empty(n2, dtype=p.dtype)
         g3 = np.empty(n3, dtype=p.dtype)
-        # every inner loop runs along a contiguous row (axpy), tanh over whole layers
         for k in range(k_n):
+            for t in range(width):
+                x[t] = q[used[k, t]]
             h1[:] = b1[k]
-            for t in range(n_used[k]):
-                x = q[used[k, t]]
-                for i in range(n1):
-                    h1[i] += x * w1t[k, t, i]
+            axpy_rows(h1, x, w1t, k, width, n1)
             for i in range(n1):
                 h1[i] = tanh(h1[i])
             h2[:] = b2[k]
-            for j in range(n1):
-                for i in range(n2):
-                    h2[i] += h1[j] * w2t[k, j, i]
+            axpy_rows(h2, h1, w2t, k, n1, n2)
             for i in range(n2):
                 h2[i] = tanh(h2[i])
             h3[:] = b3[k]
-            for j in range(n2):
-                for i in range(n3):
-                    h3[i] += h2[j] * w3t[k, j, i]
+            axpy_rows(h3, h2, w3t, k, n2, n3)
             acc = bo[k]
             for i in range(n3):
                 h3[i] = tanh(h3[i])
@@ -172,23 +195,15 @@ def _compile() -> dict:  # pragma: no cover - compiled code
                 continue
             for i in range(n3):
                 g3[i] = wo[k, i] * (one - h3[i] * h3[i])
-            g2[:] = 0.0
-            for i in range(n3):
-                for j in range(n2):
-                    g2[j] += g3[i] * w3[k, i, j]
+            dot_rows(g2, g3, w3t, k, n2, n3)
             for i in range(n2):
                 g2[i] *= one - h2[i] * h2[i]
-            g1[:] = 0.0
-            for i in range(n2):
-                for j in range(n1):
-                    g1[j] += g2[i] * w2[k, i, j]
+            dot_rows(g1, g2, w2t, k, n1, n2)
             for i in range(n1):
                 g1[i] *= one - h1[i] * h1[i]
+            dot_rows(x, g1, w1t, k, width, n1)
             for t in range(n_used[k]):
-                s = p[0] * float32(0.0)  # a zero of the working precision
-                for i in range(n1):
-                    s += w1t[k, t, i] * g1[i]
-                out[k, used[k, t]] = s
+                out[k, used[k, t]] = x[t]
         return gamma, out, True
 
     return {"single": single}
