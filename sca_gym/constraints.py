@@ -19,10 +19,13 @@ does for Gamma <= 0. The IK (:mod:`sca_gym.ik`) and the safety filter
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
-def collision_rows(gamma: np.ndarray, grad: np.ndarray, floor: float = -1.0
+def collision_rows(gamma: np.ndarray, grad: np.ndarray, floor: float = -1.0,
+                   margin: float = 0.0, columns: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``C dq <= d`` of the learned self-collision constraint.
 
@@ -30,11 +33,45 @@ def collision_rows(gamma: np.ndarray, grad: np.ndarray, floor: float = -1.0
         gamma: Gamma per submodel, (10,).
         grad: its gradient with respect to the joints in radians, (10, 29).
         floor: lower clip of the right-hand side.
+        margin: rows for ``Gamma - margin`` (keep Gamma >= margin instead of >= 0).
+        columns: the joints (indices into the 29) whose columns to keep; default all.
 
     Returns:
-        ``C = -grad`` (10, 29) and ``d = max(ln(gamma + 1), floor)`` (10,).
+        ``C = -grad[:, columns]`` (10, n) and ``d = max(ln(gamma - margin + 1), floor)``
+        (10,), float64 whatever the precision of the inputs (the QP back ends want
+        doubles).
     """
     if gamma.ndim != 1 or grad.ndim != 2 or grad.shape[0] != gamma.shape[0]:
         raise ValueError(f"gamma must be (k,) and grad (k, n); got {gamma.shape} and "
                          f"{grad.shape}")
-    return -grad, np.log(np.maximum(gamma + 1.0, np.exp(floor)))
+    if columns is None:
+        columns = np.arange(grad.shape[1])
+    # compiled: the IK calls this every iteration and the safety filter every step, where
+    # a dozen numpy calls on (10, n) arrays cost more than the arithmetic
+    return rows_kernel()(gamma, grad, np.asarray(columns, dtype=np.int64), float(margin),
+                            math.exp(floor))
+
+
+_ROWS = None
+
+
+def rows_kernel():
+    """The compiled core of :func:`collision_rows`, ``rows(gamma, grad, columns, margin,
+    exp(floor)) -> (C, d)``, no checks, for compiled callers (the safety filter)."""
+    global _ROWS
+    if _ROWS is None:
+        import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def rows(gamma, grad, columns, margin, exp_floor):  # pragma: no cover - compiled
+            k, n = len(gamma), len(columns)
+            C = np.empty((k, n))
+            d = np.empty(k)
+            for i in range(k):
+                d[i] = np.log(max(np.float64(gamma[i]) - margin + 1.0, exp_floor))
+                for j in range(n):
+                    C[i, j] = -np.float64(grad[i, columns[j]])
+            return C, d
+
+        _ROWS = rows
+    return _ROWS

@@ -27,12 +27,13 @@ the sca-gym envs do.
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 
 from .boundary import Boundary
 from .checks import check_action
-from .constraints import collision_rows
 from .qp import QPSolver, make_solver
 
 
@@ -72,39 +73,113 @@ class SafetyFilter(gym.ActionWrapper):
         self.last_info: dict = {}
 
     def action(self, action):
-        a = check_action(action, self.action_space.shape)
+        shape = self.action_space.shape
+        a = action
+        if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind != "f":
+            a = check_action(action, shape)  # lists, ints, wrong shapes: checked here
         base = self.env.unwrapped
         scale = float(base.action_scale)
         q = base.posture()
-        u = np.minimum(np.maximum(a, -1.0), 1.0) * scale
-        gamma, grad = self.boundary.gamma_and_grad_unchecked(
-            q.astype(self.boundary.dtype), True)
-        # rows in float64 whatever the evaluator's precision: the QP back ends want doubles
-        C, d = collision_rows(gamma.astype(np.float64) - self.margin,
-                              grad[:, self._joints].astype(np.float64))
-        q_active = q[self._joints]
-        lo = np.maximum(self._lower - q_active, -scale)
-        hi = np.minimum(self._upper - q_active, scale)
-        # The box projection of u is the QP's optimum without the collision rows; when it
-        # satisfies them it is the optimum with them too (exact, and most steps).
-        boxed = np.minimum(np.maximum(u, lo), hi)
-        if self.skip_inactive and np.all(C @ boxed <= d):
-            dq, status, solver_status = boxed, "ok", "rows inactive"
+        act = np.empty(shape, self.action_space.dtype)  # filled in when no QP is needed
+        args = (self._joints, self._lower, self._upper, scale, self.margin, _EXP_FLOOR, act)
+        packed = self.boundary.packed
+        if packed is not None:  # Gamma evaluated inside the same compiled call
+            out = _kernels()["step"](q, a, *args, *packed)
         else:
+            gamma, grad = self.boundary.gamma_and_grad_unchecked(
+                q.astype(self.boundary.dtype), True)
+            out = _kernels()["terms"](q, a, gamma, grad, *args)
+        code, u, lo, hi, boxed, C, d, inactive, min_gamma, change = out
+        if code == _BAD_ACTION:
+            check_action(action, shape)  # raises with the usual message
+        if code == _BAD_POSTURE:
+            raise ValueError("the env's posture contains NaN or inf; reset the env")
+        status, solver_status = "ok", "rows inactive"
+        if not (self.skip_inactive and inactive):  # act holds boxed / scale otherwise
             res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
             solver_status = res.status
             if res.ok:
-                dq, status = res.x, "ok"
+                dq = res.x
             else:
                 dq, status = np.zeros_like(u), "fallback"
-        diff = dq - u
-        change = float(np.sqrt(diff @ diff))
+            diff = dq - u
+            change = math.sqrt(diff @ diff)
+            act[:] = np.minimum(np.maximum(dq / scale, -1.0), 1.0)
         self.last_info = {"modified": change > 1e-6, "change": change,
-                          "min_gamma": float(gamma.min()), "status": status,
+                          "min_gamma": min_gamma, "status": status,
                           "solver_status": solver_status}
-        return np.minimum(np.maximum(dq / scale, -1.0), 1.0).astype(self.action_space.dtype)
+        return act
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info["filter"] = dict(self.last_info)
         return obs, reward, terminated, truncated, info
+
+
+
+_EXP_FLOOR = math.exp(-1.0)  # the rows' floor, as in collision_rows
+_OK, _BAD_ACTION, _BAD_POSTURE = 0, 1, 2
+_KERNELS: dict | None = None
+
+
+def _kernels() -> dict:
+    """The filter's per-step work, compiled: ``terms`` from Gamma and its gradient, and
+    ``step``, which evaluates them with the compiled Gamma kernel first.
+
+    ``terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor, act)``
+    returns ``(code, u, lo, hi, boxed, C, d, inactive, min_gamma, change)``: u the
+    clipped action in rad, the step's box ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)``
+    on the active joints, u projected on it, the rows ``C dq <= d``
+    (:func:`~sca_gym.constraints.rows_kernel`), whether the projection satisfies them
+    all, and ``|boxed - u|``; ``act`` receives ``boxed / s``, the filtered action when no
+    QP is needed. One call instead of some twenty numpy
+    calls, which right after a physics step (cold caches) cost more than the arithmetic."""
+    global _KERNELS
+    if _KERNELS is None:
+        import numba
+
+        from .boundary.compiled import kernels
+        from .constraints import rows_kernel
+
+        rows, single = rows_kernel(), kernels()["single"]
+
+        @numba.njit(cache=True, nogil=True)
+        def terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor,
+                  act):  # pragma: no cover - compiled
+            n = len(joints)
+            u, lo, hi, boxed = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+            C, d = rows(gamma, grad, joints, margin, exp_floor)
+            for j in range(n):
+                if not np.isfinite(a[j]):
+                    return _BAD_ACTION, u, lo, hi, boxed, C, d, False, 0.0, 0.0
+            change = 0.0
+            for j in range(n):
+                qj = q[joints[j]]
+                u[j] = min(max(np.float64(a[j]), -1.0), 1.0) * scale
+                lo[j] = max(lower[j] - qj, -scale)
+                hi[j] = min(upper[j] - qj, scale)
+                boxed[j] = min(max(u[j], lo[j]), hi[j])
+                act[j] = min(max(boxed[j] / scale, -1.0), 1.0)
+                change += (boxed[j] - u[j]) ** 2
+            inactive = True
+            for i in range(len(d)):
+                s = 0.0
+                for j in range(n):
+                    s += C[i, j] * boxed[j]
+                inactive = inactive and s <= d[i]
+            return (_OK, u, lo, hi, boxed, C, d, inactive, np.float64(gamma.min()),
+                    np.sqrt(change))
+
+        @numba.njit(cache=True, nogil=True)
+        def step(q, a, joints, lower, upper, scale, margin, exp_floor, act, params,
+                 ints):  # pragma: no cover - compiled
+            gamma, grad, finite = single(q.astype(params.dtype), params, ints, True)
+            if not finite:
+                n = len(joints)
+                return (_BAD_POSTURE, np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                        np.empty((len(gamma), n)), np.empty(len(gamma)), False, 0.0, 0.0)
+            return terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor,
+                         act)
+
+        _KERNELS = {"terms": terms, "step": step}
+    return _KERNELS

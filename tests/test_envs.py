@@ -141,3 +141,27 @@ def test_skipping_inactive_rows_gives_the_qp_solution(boundary):
         skipped += fast.last_info["solver_status"] == "rows inactive"
         env.step(a)
     assert skipped > 0
+
+
+def test_compiled_filter_step_matches_the_numpy_path(boundary):
+    """The default filter evaluates Gamma inside its compiled step (float32 kernel); a
+    numpy-backend Boundary goes through the same terms from Python. Same actions."""
+    env = gym.make("sca_gym/ICubReach-v0")
+    compiled = sca_gym.SafetyFilter(env)
+    plain = sca_gym.SafetyFilter(env, boundary)
+    assert compiled.boundary.packed is not None and boundary.packed is None
+    env.reset(seed=1)
+    _put(env, "hands_crossed")  # near and in collision: QP steps as well as skipped ones
+    rng = np.random.default_rng(1)
+    statuses = set()
+    for i in range(20):
+        a = rng.uniform(-1, 1, 17)
+        a = a.tolist() if i % 3 == 0 else a.astype(np.float32 if i % 3 == 1 else np.float64)
+        fa = compiled.action(a)
+        assert fa.dtype == env.action_space.dtype and fa.shape == (17,)
+        np.testing.assert_allclose(fa, plain.action(a), atol=1e-3)
+        assert compiled.last_info["status"] == plain.last_info["status"]
+        assert compiled.last_info["min_gamma"] == pytest.approx(
+            plain.last_info["min_gamma"], abs=1e-3)
+        statuses.add(compiled.last_info["solver_status"])
+    assert "rows inactive" in statuses and len(statuses) > 1

@@ -138,6 +138,13 @@ class Boundary:
         boundary.notes = info.get("why")
         return boundary
 
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The compiled kernel's packed weights ``(params, ints)`` (backend "numba"; see
+        :mod:`sca_gym.boundary.compiled`), for compiled callers that evaluate Gamma inside
+        their own kernels; None for the other backends."""
+        return None if self._numba is None else (self._numba.params, self._numba.ints)
+
     # -- input ---------------------------------------------------------------------------
     def _check(self, q):
         if self._torch is not None and not isinstance(q, np.ndarray) and hasattr(q, "device"):

@@ -86,8 +86,7 @@ class LearnedCollision(CollisionStrategy):
         # The IK hands over validated joints: skip Boundary's input checks (~10 us).
         gamma, grad = self.boundary.gamma_and_grad_unchecked(
             np.asarray(joints, dtype=self.boundary.dtype), True)
-        C_joints, d = collision_rows(gamma.astype(np.float64) - self.margin, grad,
-                                     self.floor)  # doubles for the QP back ends
+        C_joints, d = collision_rows(gamma, grad, self.floor, self.margin)
         if self._C is None or self._C.shape != (len(d), ik.nv):
             self._C = np.zeros((len(d), ik.nv))
         self._C[:, BASE:] = C_joints
