@@ -46,7 +46,53 @@ def implied_by_bounds(C: np.ndarray, d: np.ndarray, lower: np.ndarray,
     """Which rows of ``C x <= d`` (m,) every x in the box [lower, upper] satisfies:
     ``max_box C_i x = sum_j max(C_ij l_j, C_ij u_j) <= d_i``. Such rows are redundant,
     so dropping them leaves the feasible set, and the optimum, unchanged."""
-    return np.maximum(C * lower, C * upper).sum(axis=1) <= d
+    return _kernels()["implied"](np.asarray(C, dtype=float), np.asarray(d, dtype=float),
+                                 np.asarray(lower, dtype=float),
+                                 np.asarray(upper, dtype=float))
+
+
+_KERNELS: dict | None = None
+
+
+def _kernels() -> dict:
+    """Compiled helpers: ``implied`` (:func:`implied_by_bounds`) and ``daqp_arrays``,
+    DAQP's stacked constraints from the blocks in one call (as numpy calls these were
+    ~30 us of an IK iteration)."""
+    global _KERNELS
+    if _KERNELS is None:
+        import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def implied(C, d, lower, upper):  # pragma: no cover - compiled
+            out = np.empty(len(d), dtype=np.bool_)
+            for i in range(len(d)):
+                s = 0.0
+                for j in range(C.shape[1]):
+                    s += max(C[i, j] * lower[j], C[i, j] * upper[j])
+                out[i] = s <= d[i]
+            return out
+
+        @numba.njit(cache=True, nogil=True)
+        def daqp_arrays(A_eq, b_eq, C, d, lower, upper):  # pragma: no cover - compiled
+            """A = [A_eq; C_kept], bu = [upper, b_eq, d_kept], bl = [lower, b_eq, -1e30],
+            sense (5 on the equalities), with the rows implied by the box left out."""
+            n, m_eq = len(lower), len(b_eq)
+            keep = np.flatnonzero(~implied(C, d, lower, upper))
+            m = m_eq + len(keep)
+            A = np.empty((m, n))
+            A[:m_eq] = A_eq
+            bu, bl = np.empty(n + m), np.empty(n + m)
+            bu[:n], bl[:n] = upper, lower
+            bu[n:n + m_eq], bl[n:n + m_eq] = b_eq, b_eq
+            for r in range(len(keep)):
+                A[m_eq + r] = C[keep[r]]
+                bu[n + m_eq + r], bl[n + m_eq + r] = d[keep[r]], -1e30
+            sense = np.zeros(n + m, dtype=np.int32)
+            sense[n:n + m_eq] = 5
+            return A, bu, bl, sense
+
+        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays}
+    return _KERNELS
 
 
 class QPSolver:
@@ -71,20 +117,15 @@ class DAQPSolver(QPSolver):
 
         self._daqp = daqp
         self.iter_limit = iter_limit
-        self._sense: np.ndarray | None = None
+        self._arrays = _kernels()["daqp_arrays"]
 
     def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
-        n, m_eq = H.shape[0], A_eq.shape[0]
-        if len(d):  # rows that hold everywhere in the box change nothing: leave them out
-            keep = ~implied_by_bounds(C, d, lower, upper)
-            C, d = C[keep], d[keep]
-        A = np.vstack([A_eq, C]) if m_eq else np.ascontiguousarray(C)
-        bu = np.concatenate([upper, b_eq, d])
-        bl = np.concatenate([lower, b_eq, np.full(C.shape[0], -1e30)])
-        if self._sense is None or len(self._sense) != len(bu):
-            self._sense = np.zeros(len(bu), dtype=np.int32)
-            self._sense[n:n + m_eq] = 5
-        x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, self._sense,
+        # rows that hold everywhere in the box change nothing: left out
+        A, bu, bl, sense = self._arrays(np.asarray(A_eq, dtype=float).reshape(-1, len(g)),
+                                        np.asarray(b_eq, dtype=float),
+                                        np.asarray(C, dtype=float).reshape(-1, len(g)),
+                                        np.asarray(d, dtype=float), lower, upper)
+        x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, sense,
                                          iter_limit=self.iter_limit)
         if flag != 1 or not np.all(np.isfinite(x)):
             return QPResult(None, False, f"daqp exitflag {flag}")

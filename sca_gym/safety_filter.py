@@ -130,25 +130,23 @@ def _kernels() -> dict:
     returns ``(code, u, lo, hi, boxed, C, d, inactive, min_gamma, change)``: u the
     clipped action in rad, the step's box ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)``
     on the active joints, u projected on it, the rows ``C dq <= d``
-    (:func:`~sca_gym.constraints.rows_kernel`), whether the projection satisfies them
+    (:func:`~sca_gym.constraints.collision_rows`), whether the projection satisfies them
     all, and ``|boxed - u|``; ``act`` receives ``boxed / s``, the filtered action when no
-    QP is needed. One call instead of some twenty numpy
-    calls, which right after a physics step (cold caches) cost more than the arithmetic."""
+    QP is needed. One call instead of some twenty numpy calls, which right after a
+    physics step (cold caches) cost more than the arithmetic."""
     global _KERNELS
     if _KERNELS is None:
         import numba
 
-        from .boundary.compiled import kernels
-        from .constraints import rows_kernel
+        from .constraints import kernels as constraint_kernels
 
-        rows, single = rows_kernel(), kernels()["single"]
+        rows, rows_at = constraint_kernels()["rows"], constraint_kernels()["rows_at"]
 
         @numba.njit(cache=True, nogil=True)
-        def terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor,
-                  act):  # pragma: no cover - compiled
+        def box(q, a, C, d, gamma, joints, lower, upper, scale,
+                act):  # pragma: no cover - compiled
             n = len(joints)
             u, lo, hi, boxed = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-            C, d = rows(gamma, grad, joints, margin, exp_floor)
             for j in range(n):
                 if not np.isfinite(a[j]):
                     return _BAD_ACTION, u, lo, hi, boxed, C, d, False, 0.0, 0.0
@@ -171,15 +169,20 @@ def _kernels() -> dict:
                     np.sqrt(change))
 
         @numba.njit(cache=True, nogil=True)
+        def terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor,
+                  act):  # pragma: no cover - compiled
+            C, d = rows(gamma, grad, joints, margin, exp_floor)
+            return box(q, a, C, d, gamma, joints, lower, upper, scale, act)
+
+        @numba.njit(cache=True, nogil=True)
         def step(q, a, joints, lower, upper, scale, margin, exp_floor, act, params,
                  ints):  # pragma: no cover - compiled
-            gamma, grad, finite = single(q.astype(params.dtype), params, ints, True)
+            C, d, gamma, finite = rows_at(q, params, ints, joints, margin, exp_floor)
             if not finite:
                 n = len(joints)
                 return (_BAD_POSTURE, np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-                        np.empty((len(gamma), n)), np.empty(len(gamma)), False, 0.0, 0.0)
-            return terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor,
-                         act)
+                        C, d, False, 0.0, 0.0)
+            return box(q, a, C, d, gamma, joints, lower, upper, scale, act)
 
         _KERNELS = {"terms": terms, "step": step}
     return _KERNELS

@@ -16,6 +16,7 @@ Each strategy turns the current posture into :class:`CollisionTerms`: hard rows
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -25,13 +26,13 @@ import numpy as np
 from ..boundary import Boundary
 from ..collision_pairs import load_pairs
 from ..constraints import collision_rows
+from ..constraints import kernels as constraint_kernels
 from ..geometry import load_link_geometry
 from ..labels import NEAR
 
 if TYPE_CHECKING:
     from .solver import DifferentialIK
 
-BASE = 6
 
 
 @dataclass
@@ -80,17 +81,27 @@ class LearnedCollision(CollisionStrategy):
                  floor: float = -1.0) -> None:
         self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
         self.margin, self.floor = margin, floor
-        self._C: np.ndarray | None = None
+        self._exp_floor = math.exp(floor)
+        self._rows_at = constraint_kernels()["rows_at"]
+        self._columns: np.ndarray | None = None
 
     def terms(self, ik, joints):
+        # Velocity columns: the base's are zero (-1), then the 29 joints.
+        if self._columns is None or len(self._columns) != ik.nv:
+            self._columns = np.concatenate([np.full(ik.nv - len(joints), -1),
+                                            np.arange(len(joints))])
+        packed = self.boundary.packed
+        if packed is not None:  # Gamma, gradient and rows in one compiled call
+            C, d, _, finite = self._rows_at(joints, *packed, self._columns, self.margin,
+                                            self._exp_floor)
+            if not finite:
+                raise ValueError("the IK's joints contain NaN or inf")
+            return CollisionTerms(C, d)
         # The IK hands over validated joints: skip Boundary's input checks (~10 us).
         gamma, grad = self.boundary.gamma_and_grad_unchecked(
             np.asarray(joints, dtype=self.boundary.dtype), True)
-        C_joints, d = collision_rows(gamma, grad, self.floor, self.margin)
-        if self._C is None or self._C.shape != (len(d), ik.nv):
-            self._C = np.zeros((len(d), ik.nv))
-        self._C[:, BASE:] = C_joints
-        return CollisionTerms(self._C, d)
+        return CollisionTerms(*collision_rows(gamma, grad, self.floor, self.margin,
+                                              self._columns))
 
 
 class RepulsionCollision(CollisionStrategy):

@@ -35,6 +35,7 @@ from ..checks import as_batch, check_limits
 from ..qp import QPSolver, make_solver
 from ..robot import ICub
 from .collision import CollisionStrategy, NoCollision
+from .linearise import COM, ORIENTATION, POSITION, kernels
 from .tasks import Task
 
 BASE_BOUND = 1e6  # the base velocity is unbounded; a large finite box suits every solver
@@ -102,6 +103,8 @@ class DifferentialIK:
         self._v_full = np.zeros(self.model.nv)
         self.nv = len(self._iv)
         self._lower, self._upper = self.robot.lower, self.robot.upper
+        self._task_errors = kernels()["task_errors"]
+        self._normal_equations = kernels()["normal_equations"]
 
     # -- kinematics at the current configuration ---------------------------------------
     def _update(self, qf: np.ndarray, need_com: bool) -> None:
@@ -159,34 +162,39 @@ class DifferentialIK:
             weights.append(task.weight)
         w = np.concatenate(weights)
         hard = np.isinf(w)
-        kinds = {"position": 0, "orientation": 1, "com": 2}
-        specs = [(kinds[t.kind], self.kin.frame_id(t.frame) if t.frame else -1, t.target)
-                 for t in tasks]
         rows = np.concatenate(rows)
-        return _Plan(frame_ids=[self.kin.frame_id(f) for f in frames], specs=specs,
-                     index=np.ix_(rows, self._iv), e=np.empty(len(rows)), hard=hard,
-                     soft_w=w[~hard], need_com=any(t.kind == "com" for t in tasks))
+        n_stack = 6 * len(frames) + 3
+        kinds = {"position": POSITION, "orientation": ORIENTATION, "com": COM}
+        target_p, target_R = np.zeros((len(tasks), 3)), np.zeros((len(tasks), 3, 3))
+        for k, t in enumerate(tasks):
+            (target_R if t.kind == "orientation" else target_p)[k] = t.target
+        return _Plan(frame_ids=[self.kin.frame_id(f) for f in frames],
+                     kinds=np.array([kinds[t.kind] for t in tasks], dtype=np.int64),
+                     slots=np.array([slot.get(t.frame, -1) for t in tasks], dtype=np.int64),
+                     target_p=target_p, target_R=target_R,
+                     flat=(rows[:, None] * self.model.nv + self._iv[None, :]).ravel(),
+                     stack=np.zeros((n_stack, self.model.nv)),
+                     placements=np.empty((len(frames), 4, 4)),
+                     J=np.empty((len(rows), len(self._iv))), e=np.empty(len(rows)),
+                     hard=hard, soft_w=w[~hard], need_com=any(t.kind == "com" for t in tasks))
 
     def _linearise(self, plan: _Plan, qf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """All task rows (3T, 35) and errors (3T,) at ``qf``, in task order."""
+        """All task rows (3T, 35) and errors (3T,) at ``qf``, in task order (buffers of
+        ``plan``, overwritten by the next call)."""
         model, data, lwa = self.model, self.data, pin.LOCAL_WORLD_ALIGNED
         self._update(qf, plan.need_com)
-        for fid in plan.frame_ids:
-            pin.updateFramePlacement(model, data, fid)
-        blocks = [pin.getFrameJacobian(model, data, fid, lwa) for fid in plan.frame_ids]
+        stack, placements = plan.stack, plan.placements
+        for i, fid in enumerate(plan.frame_ids):
+            placements[i] = pin.updateFramePlacement(model, data, fid).homogeneous
+            stack[6 * i:6 * i + 6] = pin.getFrameJacobian(model, data, fid, lwa)
+        com = np.zeros(3)
         if plan.need_com:
-            blocks.append(self._jcom)
-        J = np.vstack(blocks)[plan.index]
-        e = plan.e
-        oMf = data.oMf
-        for k, (kind, fid, target) in enumerate(plan.specs):
-            if kind == 0:
-                e[3 * k:3 * k + 3] = target - oMf[fid].translation
-            elif kind == 1:
-                e[3 * k:3 * k + 3] = pin.log3(target @ oMf[fid].rotation.T)
-            else:
-                e[3 * k:3 * k + 3] = target - self._com
-        return J, e
+            stack[-3:] = self._jcom
+            com = self._com
+        np.take(stack, plan.flat, out=plan.J.reshape(-1))
+        self._task_errors(placements, plan.kinds, plan.slots, plan.target_p, plan.target_R,
+                          com, plan.e)
+        return plan.J, plan.e
 
     def solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
         """Run the IK from ``q0`` (36,) towards ``tasks``; see :class:`IKResult`."""
@@ -194,6 +202,7 @@ class DifferentialIK:
         plan = self._plan(tasks)
         nv = self.nv
         R = 2.0 * self.damping * np.eye(nv)
+        soft_rows = np.flatnonzero(~plan.hard)
         lower = np.full(nv, -BASE_BOUND)
         upper = np.full(nv, BASE_BOUND)
         failures: list[tuple[int, str]] = []
@@ -205,14 +214,14 @@ class DifferentialIK:
             qf[self._iq] = q
             J, e = self._linearise(plan, qf)
             terms = self.collision.terms(self, q[7:])
-            Js, es, ws = J[soft], e[soft], plan.soft_w
-            if terms.soft_J is not None:
-                Js = np.vstack([Js, terms.soft_J])
-                es = np.concatenate([es, terms.soft_e])
-                ws = np.concatenate([ws, terms.soft_w])
-            JtW = Js.T * ws
-            H = R + 2.0 * (JtW @ Js)
-            g = -2.0 * (JtW @ es)
+            if terms.soft_J is None:
+                H, g = self._normal_equations(J, e, soft_rows, plan.soft_w, self.damping)
+            else:  # soft collision rows (repulsion) join the task rows
+                Js = np.vstack([J[soft], terms.soft_J])
+                es = np.concatenate([e[soft], terms.soft_e])
+                JtW = Js.T * np.concatenate([plan.soft_w, terms.soft_w])
+                H = R + 2.0 * (JtW @ Js)
+                g = -2.0 * (JtW @ es)
             lower[6:] = np.maximum(self._lower - q[7:], -self.max_step)
             upper[6:] = np.minimum(self._upper - q[7:], self.max_step)
             res = self.solver.solve(H, g, J[hard], e[hard], terms.C, terms.d, lower, upper)
@@ -235,12 +244,19 @@ class DifferentialIK:
 
 @dataclass
 class _Plan:
-    """Tasks compiled to row indices into the stacked frame/CoM Jacobians."""
+    """Tasks compiled to arrays: frames, kinds and targets, and the buffers of one
+    linearisation."""
 
     frame_ids: list[int]
-    specs: list[tuple[int, int, np.ndarray]]  # (kind code, frame id, target) per task
-    index: tuple[np.ndarray, np.ndarray]  # rows of the stacked Jacobians, velocity columns
-    e: np.ndarray  # error buffer (3T,)
+    kinds: np.ndarray  # (T,) POSITION / ORIENTATION / COM
+    slots: np.ndarray  # (T,) index into frame_ids (-1 for com)
+    target_p: np.ndarray  # (T, 3) position and com targets
+    target_R: np.ndarray  # (T, 3, 3) orientation targets
+    flat: np.ndarray  # flat indices of the task rows x velocity columns into ``stack``
+    stack: np.ndarray  # (6F + 3, nv of the model): frame Jacobians, then the CoM's
+    placements: np.ndarray  # (F, 4, 4) frame placements
+    J: np.ndarray  # (3T, 35) task rows
+    e: np.ndarray  # (3T,) task errors
     hard: np.ndarray
     soft_w: np.ndarray
     need_com: bool
