@@ -15,8 +15,8 @@ values but the same shapes, so each back end keeps its workspace between calls:
   pattern so that new values go in with ``update(Px=..., Ax=...)`` instead of a new
   setup; OSQP still re-factorises on every value change. Warm-started from the last x.
 * ``"daqp"``: DAQP, a dual active-set solver for small dense problems (the fastest here);
-  inequality rows implied by the bounds are left out (:func:`implied_by_bounds`), which
-  for the IK's collision rows is most of them far from the boundary.
+  inequality rows go to it lazily and exactly (rows implied by the bounds never, the
+  others when the solution without them violates them; see :class:`DAQPSolver`).
 * ``"proxsuite"``: ProxQP's dense back end, warm-started.
 
 A failed or infeasible solve returns ``QPResult(x=None, ok=False, status=...)``; callers
@@ -55,9 +55,9 @@ _KERNELS: dict | None = None
 
 
 def _kernels() -> dict:
-    """Compiled helpers: ``implied`` (:func:`implied_by_bounds`) and ``daqp_arrays``,
+    """Compiled helpers: ``implied`` (:func:`implied_by_bounds`), ``daqp_arrays``,
     DAQP's stacked constraints from the blocks in one call (as numpy calls these were
-    ~30 us of an IK iteration)."""
+    ~30 us of an IK iteration), and ``slacks``, ``d - C x``."""
     global _KERNELS
     if _KERNELS is None:
         import numba
@@ -73,11 +73,11 @@ def _kernels() -> dict:
             return out
 
         @numba.njit(cache=True, nogil=True)
-        def daqp_arrays(A_eq, b_eq, C, d, lower, upper):  # pragma: no cover - compiled
-            """A = [A_eq; C_kept], bu = [upper, b_eq, d_kept], bl = [lower, b_eq, -1e30],
-            sense (5 on the equalities), with the rows implied by the box left out."""
+        def daqp_arrays(A_eq, b_eq, C, d, lower, upper, use):  # pragma: no cover
+            """A = [A_eq; C_use], bu = [upper, b_eq, d_use], bl = [lower, b_eq, -1e30],
+            sense (5 on the equalities), over the rows ``use`` (m,) of C."""
             n, m_eq = len(lower), len(b_eq)
-            keep = np.flatnonzero(~implied(C, d, lower, upper))
+            keep = np.flatnonzero(use)
             m = m_eq + len(keep)
             A = np.empty((m, n))
             A[:m_eq] = A_eq
@@ -91,7 +91,18 @@ def _kernels() -> dict:
             sense[n:n + m_eq] = 5
             return A, bu, bl, sense
 
-        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays}
+        @numba.njit(cache=True, nogil=True)
+        def slacks(C, d, x):  # pragma: no cover - compiled
+            """d - C x (m,)."""
+            out = np.empty(len(d))
+            for i in range(len(d)):
+                s = 0.0
+                for j in range(len(x)):
+                    s += C[i, j] * x[j]
+                out[i] = d[i] - s
+            return out
+
+        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays, "slacks": slacks}
     return _KERNELS
 
 
@@ -108,27 +119,55 @@ class QPSolver:
 
 
 class DAQPSolver(QPSolver):
-    """DAQP: simple bounds first, then equalities (sense 5), then inequalities."""
+    """DAQP: simple bounds first, then equalities (sense 5), then inequalities.
+
+    Inequality rows go to DAQP lazily (constraint generation), which is exact: rows
+    implied by the box are left out (:func:`implied_by_bounds`); of the others DAQP
+    first gets only the working set, the rows that were active at the previous solve of
+    the same shape (an IK's next iteration, a filter's next step); the solution is
+    checked against every row, and violated rows join the set and the QP is solved
+    again. Each round solves a relaxation of the full problem, so once its (unique,
+    H > 0) optimum satisfies every row it is the full problem's optimum, and a relaxation
+    that is infeasible proves the full problem infeasible. Most IK iterations and filter
+    steps then solve with zero to two collision rows instead of ten."""
 
     name = "daqp"
 
-    def __init__(self, iter_limit: int = 1000) -> None:
+    def __init__(self, iter_limit: int = 1000, tol: float = 1e-9) -> None:
         import daqp
 
         self._daqp = daqp
         self.iter_limit = iter_limit
-        self._arrays = _kernels()["daqp_arrays"]
+        self.tol = tol  #: violation of a row left out that sends it to DAQP
+        k = _kernels()
+        self._arrays, self._slacks, self._implied = k["daqp_arrays"], k["slacks"], k["implied"]
+        self._working = np.zeros(0, dtype=bool)
+        self.rounds = 0  #: DAQP solves in the last call (1 when the working set was right)
 
     def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
-        # rows that hold everywhere in the box change nothing: left out
-        A, bu, bl, sense = self._arrays(np.asarray(A_eq, dtype=float).reshape(-1, len(g)),
-                                        np.asarray(b_eq, dtype=float),
-                                        np.asarray(C, dtype=float).reshape(-1, len(g)),
-                                        np.asarray(d, dtype=float), lower, upper)
-        x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, sense,
-                                         iter_limit=self.iter_limit)
-        if flag != 1 or not np.all(np.isfinite(x)):
-            return QPResult(None, False, f"daqp exitflag {flag}")
+        n = len(g)
+        A_eq = np.asarray(A_eq, dtype=float).reshape(-1, n)
+        b_eq = np.asarray(b_eq, dtype=float)
+        C = np.asarray(C, dtype=float).reshape(-1, n)
+        d = np.asarray(d, dtype=float)
+        candidate = ~self._implied(C, d, lower, upper)
+        use = candidate & self._working if len(self._working) == len(d) else (
+            np.zeros(len(d), dtype=bool))
+        self.rounds = 0
+        while True:
+            self.rounds += 1
+            A, bu, bl, sense = self._arrays(A_eq, b_eq, C, d, lower, upper, use)
+            x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, sense,
+                                             iter_limit=self.iter_limit)
+            if flag != 1 or not np.all(np.isfinite(x)):
+                self._working = np.zeros(0, dtype=bool)
+                return QPResult(None, False, f"daqp exitflag {flag}")
+            slack = self._slacks(C, d, x)
+            violated = candidate & ~use & (slack < -self.tol)
+            if not violated.any():
+                break
+            use |= violated
+        self._working = use & (slack <= 1e-7)  # the rows active at this optimum
         return QPResult(np.asarray(x), True, "solved")
 
 

@@ -75,6 +75,32 @@ def test_rows_implied_by_the_bounds_are_redundant():
     assert np.all(C @ a.x <= d + 1e-8)
 
 
+def test_daqp_lazy_rows_give_the_optimum_with_every_row():
+    """DAQP starts from the rows active at its last solve and adds violated ones: on a
+    sequence of QPs whose binding rows change, the same optimum as DAQP given every row,
+    every row satisfied, and the working set right (one round) on most calls."""
+    import daqp
+
+    rng = np.random.default_rng(7)
+    H, g, A, b, C, d, lo, hi = _random_qp(rng)
+    d = np.abs(d) * 0.3  # tight rows: several bind
+    solver = make_solver("daqp")
+    rounds = []
+    for k in range(25):
+        gk = g + 0.3 * np.sin(k) * rng.normal(size=35)
+        res = solver.solve(H, gk, A, b, C, d, lo, hi)
+        rounds.append(solver.rounds)
+        n = 35
+        full = daqp.solve(H, gk, np.vstack([A, C]), np.concatenate([hi, b, d]),
+                          np.concatenate([lo, b, np.full(10, -1e30)]),
+                          np.concatenate([np.zeros(n), np.full(14, 5), np.zeros(10)]
+                                         ).astype(np.int32))
+        assert res.ok and full[2] == 1
+        np.testing.assert_allclose(res.x, full[0], atol=1e-8)
+        assert np.all(C @ res.x <= d + 1e-8)
+    assert max(rounds) > 1 and rounds.count(1) > len(rounds) // 2
+
+
 def test_osqp_workspace_is_updated_not_rebuilt():
     rng = np.random.default_rng(1)
     solver = make_solver("osqp")
