@@ -28,16 +28,20 @@ from ..robot import ICub
 from .timing import per_posture
 
 
-def _repeat_single(fn, q: np.ndarray, repeats: int = 20) -> np.ndarray:
-    """Per-call times of fn over the postures, repeated (sub-millisecond calls)."""
-    fn(q[0])
-    times = []
+def _repeat_single(fns: dict, repeats: int = 20) -> dict:
+    """Per-call times of each ``fn`` over its postures, ``{name: (fn, q)}``, repeated
+    (sub-millisecond calls), the functions taking turns posture by posture so that all
+    of them see the same phases of this shared machine's speed."""
+    for fn, q in fns.values():
+        fn(q[0])
+    times = {name: [] for name in fns}
     for _ in range(repeats):
-        for x in q:
-            t = time.perf_counter()
-            fn(x)
-            times.append(time.perf_counter() - t)
-    return np.array(times)
+        for i in range(len(next(iter(fns.values()))[1])):
+            for name, (fn, q) in fns.items():
+                t = time.perf_counter()
+                fn(q[i])
+                times[name].append(time.perf_counter() - t)
+    return {name: np.array(t) for name, t in times.items()}
 
 
 def _throughput(fn, q, repeats: int = 3) -> float:
@@ -87,14 +91,15 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
 
     learned = boundary.gamma(q) < 0
     score = _score(truth, learned)
-    t = _repeat_single(boundary.gamma_and_grad, q)
-    rows["learned numpy single (Gamma+grad)"] = {"per_posture_s": float(np.median(t)), **score}
     numba = Boundary.load(models, margin, robot, backend="numba")
     numba32 = Boundary.load(models, margin, robot, backend="numba", dtype=np.float32)
-    for name, b in (("", numba), (" float32", numba32)):
-        t = _repeat_single(b.gamma_and_grad, q.astype(b.dtype))
-        rows[f"learned numba single{name} (Gamma+grad)"] = {
-            "per_posture_s": float(np.median(t)), **score}
+    singles = _repeat_single({
+        "learned numpy single (Gamma+grad)": (boundary.gamma_and_grad, q),
+        "learned numba single (Gamma+grad)": (numba.gamma_and_grad, q),
+        "learned numba single float32 (Gamma+grad)": (numba32.gamma_and_grad,
+                                                      q.astype(np.float32))})
+    for name, t in singles.items():
+        rows[name] = {"per_posture_s": float(np.median(t)), **score}
     qb32 = qb.astype(np.float32)
     for name, b, data in (("numpy batch", boundary, qb),
                           ("numpy batch float32", Boundary.load(models, margin, robot,
