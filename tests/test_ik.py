@@ -182,3 +182,25 @@ def test_bad_configurations_are_refused(robot, standing):
     bad[7 + robot.index("l_elbow")] = 5.0
     with pytest.raises(ValueError, match="l_elbow"):
         ik.solve(bad, [])
+
+
+def test_compiled_log3_is_pinocchios_rotation_vector():
+    """The IK's compiled task errors use their own log3: equal to pinocchio's on random
+    rotations, near the identity and near pi (up to the axis sign at exactly pi)."""
+    import pinocchio as pin
+
+    from sca_gym.ik.linearise import kernels
+
+    log3 = kernels()["log3"]
+    rng = np.random.default_rng(3)
+    for i in range(400):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        theta = (rng.uniform(0, np.pi), rng.uniform(0, 1e-5),
+                 np.pi - rng.uniform(0, 2e-3), np.pi)[i % 4]
+        R = pin.exp3(axis * theta)
+        w, ref = log3(R), pin.log3(R)
+        if i % 4 == 3:
+            assert min(np.abs(w - ref).max(), np.abs(w + ref).max()) < 1e-9
+        else:
+            np.testing.assert_allclose(w, ref, atol=1e-9)
