@@ -431,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repetitions", type=int, default=5)
     p.add_argument("--test-size", type=int, default=30000)
     p.add_argument("--kernel-size", type=int, default=20000,
-                   help="training rows of the kernel methods")
+                   help="training rows of the SVM (the budgeted RBF expansion uses all)")
     p.add_argument("--submodels", type=int, nargs="+")
     p.add_argument("--margin", type=float)
     p.add_argument("--max-epochs", type=int, default=400)

@@ -10,9 +10,10 @@ with ``a_i = alpha_i y_i`` (y = +1 free, -1 collided), so Gamma > 0 is free.
 * :func:`train_svm`: the soft-margin SVM (scikit-learn ``SVC``); the ``c_i`` are its
   support vectors. :func:`grid_search_svm` picks C and g coarse to fine, as the paper.
 * :func:`train_budgeted`: a *budgeted RBF expansion*, our stand-in for CPSP/SVMperf
-  (not on PyPI): at most ``budget`` centres that need not be training points, fitted
-  with the SVM's hinge loss and L2 penalty by gradient descent on centres and weights.
-  Same functional form and hyper-parameters; a different optimiser than CPSP.
+  (not on PyPI): at most ``budget`` centres that need not be training points; weights
+  by ridge least squares, then centres and weights refined on the SVM's hinge loss and
+  L2 penalty by gradient descent. Same functional form and hyper-parameters; a
+  different optimiser than CPSP.
 """
 
 from __future__ import annotations
@@ -118,37 +119,62 @@ def grid_search_svm(x: np.ndarray, collided: np.ndarray, seed: int = 0, fit_size
 
 
 def train_budgeted(x: np.ndarray, collided: np.ndarray, c: float, g: float,
-                   budget: int = 1000, seed: int = 0, epochs: int = 60,
-                   batch_size: int = 2048) -> tuple[RBFExpansion, dict]:
-    """Budgeted RBF expansion: ``budget`` free centres and weights minimising
-    ``0.5 |a|^2 / n + C mean(hinge(y Gamma(x)))`` with Adam (see the module docs)."""
+                   budget: int = 1000, seed: int = 0, steps: int = 600,
+                   batch_size: int = 4096, lr: float = 3e-3,
+                   chunk: int = 8192) -> tuple[RBFExpansion, dict]:
+    """Budgeted RBF expansion of at most ``budget`` centres, in two stages.
+
+    1. Centres: training points, half from each class. Weights and bias: ridge least
+       squares on the labels y = +-1 over all rows,
+       ``min_a,b sum (K a + b - y)^2 + |a|^2 / (2 C)`` (the SVM's C as the penalty),
+       accumulated chunk by chunk, so every row counts at M x M memory.
+    2. Centres, weights and bias refined on the SVM's objective,
+       ``0.5 |a|^2 / n + C mean(hinge(y Gamma(x)))``, with Adam on minibatches and a
+       cosine schedule (centres may leave the data: the CPSP property).
+
+    Stage 1 is what makes it work: on submodel 1 (270k rows, C = 2500, g = 0.5) Adam
+    alone from the same start reached 0.70 test accuracy, least squares 0.78, refined
+    0.78."""
     import torch
 
     t0 = time.perf_counter()
-    torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    y = _labels(collided).astype(np.float32)
-    # start from training points of both classes, half each
+    y = _labels(collided).astype(np.float64)
     pos, neg = np.flatnonzero(y > 0), np.flatnonzero(y < 0)
     m = min(budget, len(x))
     start = np.concatenate([rng.choice(pos, min(len(pos), m // 2), replace=False),
                             rng.choice(neg, min(len(neg), m - m // 2), replace=False)])
-    centres = torch.tensor(x[start], dtype=torch.float32, requires_grad=True)
-    coef = torch.tensor(y[start] * 0.1, requires_grad=True)
-    bias = torch.zeros((), requires_grad=True)
-    xt, yt = torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(y)
-    opt = torch.optim.Adam([centres, coef, bias], lr=1e-2)
+    centres = np.asarray(x[start], dtype=np.float64)
+    m = len(centres)
+    gram, rhs = np.zeros((m + 1, m + 1)), np.zeros(m + 1)
+    c2 = np.einsum("ij,ij->i", centres, centres)
+    for s in range(0, len(x), chunk):
+        xs = np.asarray(x[s:s + chunk], dtype=np.float64)
+        d2 = np.einsum("ij,ij->i", xs, xs)[:, None] - 2 * xs @ centres.T + c2
+        k = np.hstack([np.exp(-g * np.maximum(d2, 0)), np.ones((len(xs), 1))])
+        gram += k.T @ k
+        rhs += k.T @ y[s:s + chunk]
+    gram[np.arange(m), np.arange(m)] += 1.0 / (2.0 * c)  # the bias is not penalised
+    sol = np.linalg.solve(gram, rhs)
+
+    torch.manual_seed(seed)
+    ct = torch.tensor(centres, dtype=torch.float32, requires_grad=True)
+    coef = torch.tensor(sol[:m], dtype=torch.float32, requires_grad=True)
+    bias = torch.tensor(float(sol[m]), dtype=torch.float32, requires_grad=True)
+    xt = torch.as_tensor(np.asarray(x, dtype=np.float32))
+    yt = torch.as_tensor(y, dtype=torch.float32)
+    opt = torch.optim.Adam([ct, coef, bias], lr=lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1))
     gen = torch.Generator().manual_seed(seed)
-    for _ in range(epochs):
-        perm = torch.randperm(len(xt), generator=gen)
-        for s in range(0, len(xt), batch_size):
-            idx = perm[s:s + batch_size]
-            k = torch.exp(-g * torch.cdist(xt[idx], centres).square())
-            margin = yt[idx] * (k @ coef + bias)
-            loss = 0.5 * coef.square().sum() / len(xt) + c * torch.relu(1 - margin).mean()
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-    model = RBFExpansion(centres.detach().double().numpy(), coef.detach().double().numpy(),
+    for _ in range(steps):
+        idx = torch.randint(len(xt), (min(batch_size, len(xt)),), generator=gen)
+        k = torch.exp(-g * torch.cdist(xt[idx], ct).square())
+        margin = yt[idx] * (k @ coef + bias)
+        loss = 0.5 * coef.square().sum() / len(xt) + c * torch.relu(1 - margin).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        schedule.step()
+    model = RBFExpansion(ct.detach().double().numpy(), coef.detach().double().numpy(),
                          float(bias.detach()), g)
     return model, {"seconds": time.perf_counter() - t0, "n_sv": m}

@@ -2,10 +2,11 @@
 
 For each submodel and method, ``repetitions`` times (paper: 5), the submodel's dataset
 is reshuffled with the repetition's seed and split into a test part and a training
-part; the model is trained on the training part (the kernel methods on a subset of it,
-whose size is reported) and scored on the test part. Reported: mean and standard
-deviation of accuracy, TPR, TNR, TN, TP, FN, FP (negative = collided), parameters,
-training time and evaluation time, beside the paper's figures.
+part; the model is trained on the training part (the SVM on a subset of it, whose size
+is reported; the budgeted RBF expansion, like the paper's CPSP, on all of it) and
+scored on the test part. Reported: mean and standard deviation of accuracy, TPR, TNR,
+TN, TP, FN, FP (negative = collided), parameters, training time and evaluation time,
+beside the paper's figures.
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dic
         model, _ = train_network(x[train], y[train], TrainConfig(**{**config.to_dict(),
                                                                      "seed": seed}))
         fit_rows = train
-    else:
-        fit_rows = train[:kernel_size]
+    else:  # the SVM on a subset (its cost grows ~n^2); the budgeted one on all rows
+        fit_rows = train[:kernel_size] if method == "svm" else train
         model, _ = fit_kernel(method, x[fit_rows], y[fit_rows], hyper["C"], hyper["gamma"],
                               seed)
     seconds = time.perf_counter() - t
