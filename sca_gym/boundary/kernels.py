@@ -13,11 +13,28 @@ Backward pass (eq. 5, per submodel k): ``g3 = w (1 - h3^2)``, ``g2 = (g3 W3)(1 -
 
 from __future__ import annotations
 
+import os
+import threading
+
 import numpy as np
 
 from .fused import FusedWeights
 
-BATCH_CHUNK = 8192  #: rows per block in batch evaluation (keeps activations in cache)
+BATCH_CHUNK = 2048  #: rows per block in batch evaluation (keeps activations in L2)
+
+_POOL = None
+
+
+def _pool():
+    """Worker threads for batch blocks, one per core (numpy releases the GIL in its
+    matmuls and ufuncs)."""
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=os.cpu_count() or 1,
+                                   thread_name_prefix="sca-gym-batch")
+    return _POOL
 
 
 class NumpyKernel:
@@ -29,6 +46,7 @@ class NumpyKernel:
         self.w2t = np.ascontiguousarray(fw.w2.transpose(0, 2, 1))
         self.w3t = np.ascontiguousarray(fw.w3.transpose(0, 2, 1))
         self.shape1 = (k, h1)
+        self._local = threading.local()
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         fw = self.fw
@@ -44,30 +62,77 @@ class NumpyKernel:
         return gamma, np.matmul(g[:, None, :], fw.w1)[:, 0]
 
     def batch(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Blocks of :data:`BATCH_CHUNK` postures, one per core at a time, each with a
+        single-threaded BLAS: multi-threaded BLAS on these thin matrices was half as fast,
+        and blocks that fit in L2 twice as fast as larger ones (measured side by side)."""
+        from threadpoolctl import threadpool_limits
+
         n, k = len(q), self.fw.n_outputs
         gamma = np.empty((n, k), dtype=q.dtype)
         out = np.empty((n, k, q.shape[1]), dtype=q.dtype) if grad else None
-        for s in range(0, n, BATCH_CHUNK):
+
+        def block(s: int) -> None:
             g, d = self._block(q[s:s + BATCH_CHUNK], grad)
             gamma[s:s + BATCH_CHUNK] = g
             if grad:
                 out[s:s + BATCH_CHUNK] = d
+
+        starts = range(0, n, BATCH_CHUNK)
+        if len(starts) == 1:
+            block(0)
+        else:
+            with threadpool_limits(limits=1, user_api="blas"):
+                list(_pool().map(block, starts))  # list(): re-raises a block's error
         return gamma, out
 
+    def _workspace(self, n: int, dtype) -> dict:
+        """This thread's buffers for a block of n postures: fresh multi-MB temporaries
+        cost more in page faults than their arithmetic (an add on 2048 x 500 took 4x its
+        matmul), so blocks compute in place."""
+        key = (n, np.dtype(dtype))
+        ws = getattr(self._local, "ws", None)
+        if ws is None or ws["key"] != key:
+            (k, h1), h2, h3 = self.shape1, self.fw.w2.shape[1], self.fw.w3.shape[1]
+            j = self.w1_flat.shape[1]
+            ws = {"key": key, "a1": np.empty((n, k * h1), dtype), "h2": np.empty((k, n, h2), dtype),
+                  "h3": np.empty((k, n, h3), dtype), "z": np.empty((k, n, 1), dtype),
+                  "g1": np.empty((k, n, h1), dtype), "g2": np.empty((k, n, h2), dtype),
+                  "g3": np.empty((k, n, h3), dtype), "d": np.empty((k, n, j), dtype)}
+            self._local.ws = ws
+        return ws
+
     def _block(self, q: np.ndarray, grad: bool):
+        """Gamma (n, K) and, with ``grad``, dGamma/dq as a view (n, K, J) of this thread's
+        workspace (valid until its next block)."""
         fw = self.fw
         n = len(q)
-        h1 = np.tanh(q @ self.w1_flat.T + self.b1_flat).reshape(n, *self.shape1)
-        h1 = h1.transpose(1, 0, 2)  # (K, n, H1)
-        h2 = np.tanh(np.matmul(h1, self.w2t) + fw.b2[:, None, :])
-        h3 = np.tanh(np.matmul(h2, self.w3t) + fw.b3[:, None, :])
-        gamma = (np.matmul(h3, fw.w[:, :, None])[:, :, 0] + fw.b[:, None]).T
+        ws = self._workspace(n, q.dtype)
+        a1, h2, h3, z = ws["a1"], ws["h2"], ws["h3"], ws["z"]
+        np.matmul(q, self.w1_flat.T, out=a1)
+        a1 += self.b1_flat
+        np.tanh(a1, out=a1)
+        h1 = a1.reshape(n, *self.shape1).transpose(1, 0, 2)  # (K, n, H1), a view
+        np.matmul(h1, self.w2t, out=h2)
+        h2 += fw.b2[:, None, :]
+        np.tanh(h2, out=h2)
+        np.matmul(h2, self.w3t, out=h3)
+        h3 += fw.b3[:, None, :]
+        np.tanh(h3, out=h3)
+        np.matmul(h3, fw.w[:, :, None], out=z)
+        gamma = z[:, :, 0].T + fw.b
         if not grad:
             return gamma, None
-        g = fw.w[:, None, :] * (1.0 - h3 * h3)
-        g = np.matmul(g, fw.w3) * (1.0 - h2 * h2)
-        g = np.matmul(g, fw.w2) * (1.0 - h1 * h1)
-        return gamma, np.matmul(g, fw.w1).transpose(1, 0, 2)
+        g1, g2, g3, d = ws["g1"], ws["g2"], ws["g3"], ws["d"]
+        for h in (h3, h2, h1):  # 1 - h^2, in place: the activations are not needed again
+            np.multiply(h, h, out=h)
+            np.subtract(1.0, h, out=h)
+        np.multiply(h3, fw.w[:, None, :], out=g3)
+        np.matmul(g3, fw.w3, out=g2)
+        g2 *= h2
+        np.matmul(g2, fw.w2, out=g1)
+        g1 *= h1
+        np.matmul(g1, fw.w1, out=d)
+        return gamma, d.transpose(1, 0, 2)
 
 
 class NumbaKernel:
