@@ -57,7 +57,8 @@ _KERNELS: dict | None = None
 def _kernels() -> dict:
     """Compiled helpers: ``implied`` (:func:`implied_by_bounds`), ``daqp_arrays``,
     DAQP's stacked constraints from the blocks in one call (as numpy calls these were
-    ~30 us of an IK iteration), and ``slacks``, ``d - C x``."""
+    ~30 us of an IK iteration), and ``first_set`` and ``check``, the lazy rows'
+    bookkeeping of :class:`DAQPSolver`."""
     global _KERNELS
     if _KERNELS is None:
         import numba
@@ -92,17 +93,36 @@ def _kernels() -> dict:
             return A, bu, bl, sense
 
         @numba.njit(cache=True, nogil=True)
-        def slacks(C, d, x):  # pragma: no cover - compiled
-            """d - C x (m,)."""
-            out = np.empty(len(d))
-            for i in range(len(d)):
-                s = 0.0
-                for j in range(len(x)):
-                    s += C[i, j] * x[j]
-                out[i] = d[i] - s
-            return out
+        def first_set(C, d, lower, upper, working):  # pragma: no cover - compiled
+            """The rows that can bind (not implied by the box), and of them those in
+            ``working`` (the last solve's active rows) when it has one entry per row."""
+            candidate = ~implied(C, d, lower, upper)
+            use = np.zeros(len(d), dtype=np.bool_)
+            if len(working) == len(d):
+                use = candidate & working
+            return candidate, use
 
-        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays, "slacks": slacks}
+        @numba.njit(cache=True, nogil=True)
+        def check(C, d, x, candidate, use, tol):  # pragma: no cover - compiled
+            """Adds to ``use`` the candidate rows that x violates by more than tol;
+            returns (any added, x finite, the rows of ``use`` active at x)."""
+            finite = True
+            for j in range(len(x)):
+                finite = finite and np.isfinite(x[j])
+            added = False
+            active = np.zeros(len(d), dtype=np.bool_)
+            for i in range(len(d)):
+                s = d[i]
+                for j in range(len(x)):
+                    s -= C[i, j] * x[j]
+                if candidate[i] and not use[i] and s < -tol:
+                    use[i] = True
+                    added = True
+                active[i] = use[i] and s <= 1e-7
+            return added, finite, active
+
+        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays, "first_set": first_set,
+                    "check": check}
     return _KERNELS
 
 
@@ -140,7 +160,8 @@ class DAQPSolver(QPSolver):
         self.iter_limit = iter_limit
         self.tol = tol  #: violation of a row left out that sends it to DAQP
         k = _kernels()
-        self._arrays, self._slacks, self._implied = k["daqp_arrays"], k["slacks"], k["implied"]
+        self._arrays, self._first_set, self._check = (k["daqp_arrays"], k["first_set"],
+                                                      k["check"])
         self._working = np.zeros(0, dtype=bool)
         self.rounds = 0  #: DAQP solves in the last call (1 when the working set was right)
 
@@ -150,24 +171,20 @@ class DAQPSolver(QPSolver):
         b_eq = np.asarray(b_eq, dtype=float)
         C = np.asarray(C, dtype=float).reshape(-1, n)
         d = np.asarray(d, dtype=float)
-        candidate = ~self._implied(C, d, lower, upper)
-        use = candidate & self._working if len(self._working) == len(d) else (
-            np.zeros(len(d), dtype=bool))
+        candidate, use = self._first_set(C, d, lower, upper, self._working)
         self.rounds = 0
         while True:
             self.rounds += 1
             A, bu, bl, sense = self._arrays(A_eq, b_eq, C, d, lower, upper, use)
             x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, sense,
                                              iter_limit=self.iter_limit)
-            if flag != 1 or not np.all(np.isfinite(x)):
+            added, finite, active = self._check(C, d, x, candidate, use, self.tol)
+            if flag != 1 or not finite:
                 self._working = np.zeros(0, dtype=bool)
                 return QPResult(None, False, f"daqp exitflag {flag}")
-            slack = self._slacks(C, d, x)
-            violated = candidate & ~use & (slack < -self.tol)
-            if not violated.any():
+            if not added:
                 break
-            use |= violated
-        self._working = use & (slack <= 1e-7)  # the rows active at this optimum
+        self._working = active  # the rows active at this optimum
         return QPResult(np.asarray(x), True, "solved")
 
 
