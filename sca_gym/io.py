@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -63,7 +64,9 @@ def read_npz(path: str) -> dict[str, np.ndarray]:
             raise ValueError(f"checksum mismatch in {bad}")
         with np.load(path, allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
-    except (OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+    # zlib.error: bytes flipped inside a compressed member can break the deflate stream
+    # before its CRC is checked
+    except (OSError, zipfile.BadZipFile, EOFError, KeyError, zlib.error) as exc:
         raise ValueError(f"unreadable ({exc})") from exc
 
 

@@ -167,3 +167,19 @@ def test_bad_input_is_refused_and_nothing_is_lost(tmp_path, reference):
         load_dataset(str(tmp_path / "notes"))
     with pytest.raises(ValueError, match="unknown backend"):
         generate_dataset(SMALL, str(tmp_path / "x"), backend="spark", **QUIET)
+
+
+def test_a_corrupt_compressed_file_is_a_clear_error_wherever_the_bytes_flip(tmp_path):
+    """Zeroed bytes in a compressed npz break either its CRC or the deflate stream
+    itself (zlib.error); both must come out as ValueError, never as a zlib crash."""
+    from sca_gym.io import read_npz
+
+    rng = np.random.default_rng(0)
+    clean = tmp_path / "clean.npz"
+    np.savez_compressed(clean, a=rng.random(4000), b=rng.integers(0, 9, 4000))
+    raw = clean.read_bytes()
+    for offset in range(80, len(raw) - 200, max(1, len(raw) // 40)):
+        bad = tmp_path / f"bad{offset}.npz"
+        bad.write_bytes(raw[:offset] + b"\x00" * 64 + raw[offset + 64:])
+        with pytest.raises(ValueError, match="unreadable|checksum"):
+            read_npz(str(bad))
