@@ -23,8 +23,10 @@ import math
 
 import numpy as np
 
+FLOOR = -1.0  #: default lower clip of the right-hand side ln(Gamma + 1)
 
-def collision_rows(gamma: np.ndarray, grad: np.ndarray, floor: float = -1.0,
+
+def collision_rows(gamma: np.ndarray, grad: np.ndarray, floor: float = FLOOR,
                    margin: float = 0.0, columns: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``C dq <= d`` of the learned self-collision constraint.

@@ -34,6 +34,7 @@ import numpy as np
 
 from .boundary import Boundary
 from .checks import check_action
+from .constraints import FLOOR
 from .qp import QPSolver, make_solver
 
 
@@ -116,8 +117,7 @@ class SafetyFilter(gym.ActionWrapper):
         return obs, reward, terminated, truncated, info
 
 
-
-_EXP_FLOOR = math.exp(-1.0)  # the rows' floor, as in collision_rows
+_EXP_FLOOR = math.exp(FLOOR)  # the rows' floor, collision_rows' default
 _OK, _BAD_ACTION, _BAD_POSTURE = 0, 1, 2
 _KERNELS: dict | None = None
 

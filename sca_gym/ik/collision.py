@@ -25,14 +25,13 @@ import numpy as np
 
 from ..boundary import Boundary
 from ..collision_pairs import load_pairs
-from ..constraints import collision_rows
+from ..constraints import FLOOR, collision_rows
 from ..constraints import kernels as constraint_kernels
 from ..geometry import load_link_geometry
 from ..labels import NEAR
 
 if TYPE_CHECKING:
     from .solver import DifferentialIK
-
 
 
 @dataclass
@@ -78,7 +77,7 @@ class LearnedCollision(CollisionStrategy):
     name = "learned"
 
     def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
-                 floor: float = -1.0) -> None:
+                 floor: float = FLOOR) -> None:
         self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
         self.margin, self.floor = margin, floor
         self._exp_floor = math.exp(floor)
