@@ -63,6 +63,19 @@ def test_single_and_batch_agree(boundary, robot):
         np.testing.assert_allclose(di, d[i], rtol=1e-13, atol=1e-13)
 
 
+def test_batches_over_several_blocks_match_one_posture_at_a_time(boundary, robot):
+    from sca_gym.boundary.kernels import BATCH_CHUNK
+
+    n = 2 * BATCH_CHUNK + 37  # two full blocks (on two threads) and a short one
+    q = robot.sample(n, 9)
+    g, d = boundary.gamma_and_grad(q)
+    assert np.array_equal(boundary.gamma(q), g)
+    for i in (0, BATCH_CHUNK - 1, BATCH_CHUNK, n - 1):
+        gi, di = boundary.gamma_and_grad(q[i])
+        np.testing.assert_allclose(g[i], gi, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(d[i], di, rtol=1e-13, atol=1e-13)
+
+
 def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
     q = robot.sample(64, 4)
     ref_g, ref_d = boundary.gamma_and_grad(q)

@@ -20,7 +20,7 @@ import numpy as np
 
 from .fused import FusedWeights
 
-BATCH_CHUNK = 2048  #: rows per block in batch evaluation (keeps activations in L2)
+BATCH_CHUNK = 512  #: postures per block in batch evaluation (activations stay in L2)
 
 _POOL = None
 
@@ -37,16 +37,53 @@ def _pool():
     return _POOL
 
 
+#: pre-activation of the bias neurons of the batch layout: tanh(40) is exactly 1.0 in
+#: float32 and float64, and its derivative 1 - 1^2 is exactly 0.
+BIAS_UNIT = 40.0
+
+
 class NumpyKernel:
     def __init__(self, weights: FusedWeights) -> None:
         fw = self.fw = weights
         k, h1, j = fw.w1.shape
         self.w1_flat = np.ascontiguousarray(fw.w1.reshape(k * h1, j))
         self.b1_flat = fw.b1.reshape(-1)
-        self.w2t = np.ascontiguousarray(fw.w2.transpose(0, 2, 1))
-        self.w3t = np.ascontiguousarray(fw.w3.transpose(0, 2, 1))
         self.shape1 = (k, h1)
         self._local = threading.local()
+        self._batch_layout()
+
+    def _batch_layout(self) -> None:
+        """Weights for batches computed transposed, ``h (K, H, n)``: postures along the
+        rows, so every matmul has n columns (BLAS's efficient shape) and every layer's
+        input is contiguous. Each hidden layer gets a bias neuron whose pre-activation
+        is :data:`BIAS_UNIT` (tanh gives exactly 1) and whose outgoing weights are the
+        next layer's biases, so the biases ride inside the matmuls instead of costing
+        a pass over memory each; the first layer's bias rides on a row of ones
+        appended to q. The first layer of submodel k reads only the joints it uses."""
+        fw = self.fw
+        k, h1, _ = fw.w1.shape
+        h2, h3 = fw.w2.shape[1], fw.w3.shape[1]
+        dtype = fw.w1.dtype
+        used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
+        width = max(len(u) for u in used)
+        ones_row = fw.w1.shape[2]  # row index of the ones appended to q^T
+        self.rows = np.full((k, width + 1), ones_row, dtype=np.intp)
+        l1 = np.zeros((k, h1 + 1, width + 1), dtype)
+        for i, u in enumerate(used):  # padding columns read the ones row with weight 0
+            self.rows[i, :len(u)] = u
+            l1[i, :h1, :len(u)] = fw.w1[i][:, u]
+        l1[:, :h1, width] = fw.b1
+        l1[:, h1, width] = BIAS_UNIT
+        l2 = np.zeros((k, h2 + 1, h1 + 1), dtype)
+        l2[:, :h2, :h1], l2[:, :h2, h1], l2[:, h2, h1] = fw.w2, fw.b2, BIAS_UNIT
+        l3 = np.zeros((k, h3, h2 + 1), dtype)
+        l3[:, :, :h2], l3[:, :, h2] = fw.w3, fw.b3
+        self.layers = (l1, l2, l3, np.ascontiguousarray(fw.w[:, None, :]))
+        # the backward pass: transposed copies without the bias neurons
+        self.back = (fw.w1,
+                     np.ascontiguousarray(fw.w2.transpose(0, 2, 1)),
+                     np.ascontiguousarray(fw.w3.transpose(0, 2, 1)),
+                     np.ascontiguousarray(fw.w[:, :, None]))
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         fw = self.fw
@@ -72,10 +109,8 @@ class NumpyKernel:
         out = np.empty((n, k, q.shape[1]), dtype=q.dtype) if grad else None
 
         def block(s: int) -> None:
-            g, d = self._block(q[s:s + BATCH_CHUNK], grad)
-            gamma[s:s + BATCH_CHUNK] = g
-            if grad:
-                out[s:s + BATCH_CHUNK] = d
+            e = min(s + BATCH_CHUNK, n)
+            self._block(q[s:e], gamma[s:e], None if out is None else out[s:e])
 
         starts = range(0, n, BATCH_CHUNK)
         if len(starts) == 1:
@@ -92,47 +127,52 @@ class NumpyKernel:
         key = (n, np.dtype(dtype))
         ws = getattr(self._local, "ws", None)
         if ws is None or ws["key"] != key:
-            (k, h1), h2, h3 = self.shape1, self.fw.w2.shape[1], self.fw.w3.shape[1]
-            j = self.w1_flat.shape[1]
-            ws = {"key": key, "a1": np.empty((n, k * h1), dtype), "h2": np.empty((k, n, h2), dtype),
-                  "h3": np.empty((k, n, h3), dtype), "z": np.empty((k, n, 1), dtype),
-                  "g1": np.empty((k, n, h1), dtype), "g2": np.empty((k, n, h2), dtype),
-                  "g3": np.empty((k, n, h3), dtype), "d": np.empty((k, n, j), dtype)}
+            l1, l2, l3, _ = self.layers
+            k, j = self.rows.shape[0], self.fw.w1.shape[2]
+            qt = np.empty((j + 1, n), dtype)
+            qt[j] = 1.0
+            ws = {"key": key, "qt": qt, "x": np.empty((k, l1.shape[2], n), dtype),
+                  "h1": np.empty((k, l1.shape[1], n), dtype),
+                  "h2": np.empty((k, l2.shape[1], n), dtype),
+                  "h3": np.empty((k, l3.shape[1], n), dtype), "z": np.empty((k, 1, n), dtype),
+                  "g2": np.empty((k, l2.shape[1] - 1, n), dtype),
+                  "g1": np.empty((k, l1.shape[1] - 1, n), dtype)}
             self._local.ws = ws
         return ws
 
-    def _block(self, q: np.ndarray, grad: bool):
-        """Gamma (n, K) and, with ``grad``, dGamma/dq as a view (n, K, J) of this thread's
-        workspace (valid until its next block)."""
-        fw = self.fw
+    def _block(self, q: np.ndarray, gamma: np.ndarray, out: np.ndarray | None) -> None:
+        """Gamma of n postures into ``gamma`` (n, K) and, when ``out`` is given,
+        dGamma/dq into it (n, K, J), in the transposed layout of :meth:`_batch_layout`."""
         n = len(q)
         ws = self._workspace(n, q.dtype)
-        a1, h2, h3, z = ws["a1"], ws["h2"], ws["h3"], ws["z"]
-        np.matmul(q, self.w1_flat.T, out=a1)
-        a1 += self.b1_flat
-        np.tanh(a1, out=a1)
-        h1 = a1.reshape(n, *self.shape1).transpose(1, 0, 2)  # (K, n, H1), a view
-        np.matmul(h1, self.w2t, out=h2)
-        h2 += fw.b2[:, None, :]
+        qt, x, h1, h2, h3, z = ws["qt"], ws["x"], ws["h1"], ws["h2"], ws["h3"], ws["z"]
+        l1, l2, l3, lo = self.layers
+        qt[:-1] = q.T
+        np.take(qt, self.rows, axis=0, out=x)
+        np.matmul(l1, x, out=h1)
+        np.tanh(h1, out=h1)
+        np.matmul(l2, h1, out=h2)
         np.tanh(h2, out=h2)
-        np.matmul(h2, self.w3t, out=h3)
-        h3 += fw.b3[:, None, :]
+        np.matmul(l3, h2, out=h3)
         np.tanh(h3, out=h3)
-        np.matmul(h3, fw.w[:, :, None], out=z)
-        gamma = z[:, :, 0].T + fw.b
-        if not grad:
-            return gamma, None
-        g1, g2, g3, d = ws["g1"], ws["g2"], ws["g3"], ws["d"]
-        for h in (h3, h2, h1):  # 1 - h^2, in place: the activations are not needed again
+        np.matmul(lo, h3, out=z)
+        np.add(z[:, 0, :].T, self.fw.b, out=gamma)
+        if out is None:
+            return
+        b1, b2, b3, bo = self.back
+        g1, g2 = ws["g1"], ws["g2"]
+        a1, a2 = h1[:, :-1], h2[:, :-1]  # without the bias neurons
+        for h in (h3, a2, a1):  # 1 - h^2, in place: the activations are not needed again
             np.multiply(h, h, out=h)
             np.subtract(1.0, h, out=h)
-        np.multiply(h3, fw.w[:, None, :], out=g3)
-        np.matmul(g3, fw.w3, out=g2)
-        g2 *= h2
-        np.matmul(g2, fw.w2, out=g1)
-        g1 *= h1
-        np.matmul(g1, fw.w1, out=d)
-        return gamma, d.transpose(1, 0, 2)
+        np.multiply(h3, bo, out=h3)
+        np.matmul(b3, h3, out=g2)
+        g2 *= a2
+        np.matmul(b2, g2, out=g1)
+        g1 *= a1
+        # the last product written straight into out (n, K, J): BLAS reads g1
+        # transposed and writes rows of stride K * J, so no transpose pass is needed
+        np.matmul(g1.transpose(0, 2, 1), b1, out=out.transpose(1, 0, 2))
 
 
 class NumbaKernel:
