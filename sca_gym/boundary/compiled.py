@@ -166,25 +166,30 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         for t in range(n_j):
             if not np.isfinite(q[t]):
                 return gamma, out, False
-        x = np.empty(width, dtype=p.dtype)  # the used joints; their gradient on the way back
-        h1 = np.empty(n1, dtype=p.dtype)
-        h2 = np.empty(n2, dtype=p.dtype)
-        h3 = np.empty(n3, dtype=p.dtype)
-        g1 = np.empty(n1, dtype=p.dtype)
-        g2 = np.empty(n2, dtype=p.dtype)
-        g3 = np.empty(n3, dtype=p.dtype)
+        # one allocation for the work vectors (each allocation costs ~0.1 us)
+        work = np.empty(width + 2 * (n1 + n2 + n3), dtype=p.dtype)
+        x = work[:width]  # the used joints; their gradient on the way back
+        o = width
+        h1, g1 = work[o:o + n1], work[o + n1:o + 2 * n1]
+        o += 2 * n1
+        h2, g2 = work[o:o + n2], work[o + n2:o + 2 * n2]
+        o += 2 * n2
+        h3, g3 = work[o:o + n3], work[o + n3:o + 2 * n3]
         for k in range(k_n):
             for t in range(width):
                 x[t] = q[used[k, t]]
-            h1[:] = b1[k]
+            for i in range(n1):  # a loop: numba's slice copy costs ~0.1 us a call
+                h1[i] = b1[k, i]
             axpy_rows(h1, x, w1t, k, width, n1)
             for i in range(n1):
                 h1[i] = tanh(h1[i])
-            h2[:] = b2[k]
+            for i in range(n2):
+                h2[i] = b2[k, i]
             axpy_rows(h2, h1, w2t, k, n1, n2)
             for i in range(n2):
                 h2[i] = tanh(h2[i])
-            h3[:] = b3[k]
+            for i in range(n3):
+                h3[i] = b3[k, i]
             axpy_rows(h3, h2, w3t, k, n2, n3)
             acc = bo[k]
             for i in range(n3):
