@@ -63,13 +63,16 @@ def test_single_and_batch_agree(boundary, robot):
         np.testing.assert_allclose(di, d[i], rtol=1e-13, atol=1e-13)
 
 
-def test_batches_over_several_blocks_match_one_posture_at_a_time(boundary, robot):
+def test_batches_over_several_blocks_match_one_posture_at_a_time(boundary, networks, robot):
     from sca_gym.boundary.kernels import BATCH_CHUNK
 
     n = 2 * BATCH_CHUNK + 37  # two full blocks (on two threads) and a short one
     q = robot.sample(n, 9)
     g, d = boundary.gamma_and_grad(q)
     assert np.array_equal(boundary.gamma(q), g)
+    gt, dt = Boundary(networks, robot, backend="torch").gamma_and_grad(q)  # its own blocks
+    np.testing.assert_allclose(gt, g, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(dt, d, rtol=1e-12, atol=1e-11)
     for i in (0, BATCH_CHUNK - 1, BATCH_CHUNK, n - 1):
         gi, di = boundary.gamma_and_grad(q[i])
         np.testing.assert_allclose(g[i], gi, rtol=1e-13, atol=1e-13)

@@ -1,11 +1,12 @@
 """Evaluators of :class:`FusedWeights`: Gamma (N, K) and dGamma/dq (N, K, J).
 
-* :class:`NumpyKernel`: batched matmuls; a dedicated path for one posture.
+* :class:`NumpyKernel`: batched matmuls on the transposed :class:`BatchLayout`
+  (blocks of postures, one per core); a dedicated path for one posture.
 * :class:`NumbaKernel`: the same arithmetic compiled (:mod:`.compiled`), for one
   posture (the IK, safety-filter and planner inner loop, where numpy's per-call
   overhead dominates).
-* :class:`TorchKernel`: batched matmuls in torch on CPU or CUDA, analytic gradient
-  (no autograd).
+* :class:`TorchKernel`: the same batched matmuls in torch on CPU or CUDA, analytic
+  gradient (no autograd).
 
 Backward pass (eq. 5, per submodel k): ``g3 = w (1 - h3^2)``, ``g2 = (g3 W3)(1 - h2^2)``,
 ``g1 = (g2 W2)(1 - h1^2)``, ``dGamma/dq = g1 W1``.
@@ -15,12 +16,14 @@ from __future__ import annotations
 
 import os
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 
 from .fused import FusedWeights
 
 BATCH_CHUNK = 512  #: postures per block in batch evaluation (activations stay in L2)
+CUDA_CHUNK = 1 << 18  #: postures per block on CUDA (bounds the activations' memory)
 
 _POOL = None
 
@@ -42,6 +45,52 @@ def _pool():
 BIAS_UNIT = 40.0
 
 
+@dataclass
+class BatchLayout:
+    """Weights for batches computed transposed, ``h (K, H, n)``: postures along the
+    columns, so every matmul has n columns (BLAS's efficient shape) and every layer's
+    input is contiguous. Each hidden layer gets a bias neuron whose pre-activation is
+    :data:`BIAS_UNIT` (tanh gives exactly 1) and whose outgoing weights are the next
+    layer's biases, so the biases ride inside the matmuls instead of costing a pass over
+    memory each; the first layer's bias rides on a row of ones appended to q^T. The
+    first layer of submodel k reads only the joints it uses (rows of that q^T)."""
+
+    rows: np.ndarray  # (K, W + 1) rows of [q^T; 1] each submodel reads
+    l1: np.ndarray  # (K, H1 + 1, W + 1)
+    l2: np.ndarray  # (K, H2 + 1, H1 + 1)
+    l3: np.ndarray  # (K, H3, H2 + 1)
+    lo: np.ndarray  # (K, 1, H3) output weights (the output bias is added at the end)
+    b: np.ndarray  # (K,)
+    # the backward pass, without the bias neurons
+    w1: np.ndarray  # (K, H1, J)
+    w2t: np.ndarray  # (K, H1, H2)
+    w3t: np.ndarray  # (K, H2, H3)
+    wcol: np.ndarray  # (K, H3, 1)
+
+    @classmethod
+    def build(cls, fw: FusedWeights) -> BatchLayout:
+        k, h1, ones_row = fw.w1.shape  # the ones follow the J joints in [q^T; 1]
+        h2, h3 = fw.w2.shape[1], fw.w3.shape[1]
+        dtype = fw.w1.dtype
+        used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
+        width = max(len(u) for u in used)
+        rows = np.full((k, width + 1), ones_row, dtype=np.intp)
+        l1 = np.zeros((k, h1 + 1, width + 1), dtype)
+        for i, u in enumerate(used):  # padding columns read the ones row with weight 0
+            rows[i, :len(u)] = u
+            l1[i, :h1, :len(u)] = fw.w1[i][:, u]
+        l1[:, :h1, width] = fw.b1
+        l1[:, h1, width] = BIAS_UNIT
+        l2 = np.zeros((k, h2 + 1, h1 + 1), dtype)
+        l2[:, :h2, :h1], l2[:, :h2, h1], l2[:, h2, h1] = fw.w2, fw.b2, BIAS_UNIT
+        l3 = np.zeros((k, h3, h2 + 1), dtype)
+        l3[:, :, :h2], l3[:, :, h2] = fw.w3, fw.b3
+        c = np.ascontiguousarray
+        return cls(rows, l1, l2, l3, c(fw.w[:, None, :]), fw.b, fw.w1,
+                   c(fw.w2.transpose(0, 2, 1)), c(fw.w3.transpose(0, 2, 1)),
+                   c(fw.w[:, :, None]))
+
+
 class NumpyKernel:
     def __init__(self, weights: FusedWeights) -> None:
         fw = self.fw = weights
@@ -50,40 +99,7 @@ class NumpyKernel:
         self.b1_flat = fw.b1.reshape(-1)
         self.shape1 = (k, h1)
         self._local = threading.local()
-        self._batch_layout()
-
-    def _batch_layout(self) -> None:
-        """Weights for batches computed transposed, ``h (K, H, n)``: postures along the
-        rows, so every matmul has n columns (BLAS's efficient shape) and every layer's
-        input is contiguous. Each hidden layer gets a bias neuron whose pre-activation
-        is :data:`BIAS_UNIT` (tanh gives exactly 1) and whose outgoing weights are the
-        next layer's biases, so the biases ride inside the matmuls instead of costing
-        a pass over memory each; the first layer's bias rides on a row of ones
-        appended to q. The first layer of submodel k reads only the joints it uses."""
-        fw = self.fw
-        k, h1, _ = fw.w1.shape
-        h2, h3 = fw.w2.shape[1], fw.w3.shape[1]
-        dtype = fw.w1.dtype
-        used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
-        width = max(len(u) for u in used)
-        ones_row = fw.w1.shape[2]  # row index of the ones appended to q^T
-        self.rows = np.full((k, width + 1), ones_row, dtype=np.intp)
-        l1 = np.zeros((k, h1 + 1, width + 1), dtype)
-        for i, u in enumerate(used):  # padding columns read the ones row with weight 0
-            self.rows[i, :len(u)] = u
-            l1[i, :h1, :len(u)] = fw.w1[i][:, u]
-        l1[:, :h1, width] = fw.b1
-        l1[:, h1, width] = BIAS_UNIT
-        l2 = np.zeros((k, h2 + 1, h1 + 1), dtype)
-        l2[:, :h2, :h1], l2[:, :h2, h1], l2[:, h2, h1] = fw.w2, fw.b2, BIAS_UNIT
-        l3 = np.zeros((k, h3, h2 + 1), dtype)
-        l3[:, :, :h2], l3[:, :, h2] = fw.w3, fw.b3
-        self.layers = (l1, l2, l3, np.ascontiguousarray(fw.w[:, None, :]))
-        # the backward pass: transposed copies without the bias neurons
-        self.back = (fw.w1,
-                     np.ascontiguousarray(fw.w2.transpose(0, 2, 1)),
-                     np.ascontiguousarray(fw.w3.transpose(0, 2, 1)),
-                     np.ascontiguousarray(fw.w[:, :, None]))
+        self.layout = BatchLayout.build(weights)
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         fw = self.fw
@@ -127,8 +143,9 @@ class NumpyKernel:
         key = (n, np.dtype(dtype))
         ws = getattr(self._local, "ws", None)
         if ws is None or ws["key"] != key:
-            l1, l2, l3, _ = self.layers
-            k, j = self.rows.shape[0], self.fw.w1.shape[2]
+            lay = self.layout
+            l1, l2, l3 = lay.l1, lay.l2, lay.l3
+            k, j = lay.rows.shape[0], self.fw.w1.shape[2]
             qt = np.empty((j + 1, n), dtype)
             qt[j] = 1.0
             ws = {"key": key, "qt": qt, "x": np.empty((k, l1.shape[2], n), dtype),
@@ -142,37 +159,36 @@ class NumpyKernel:
 
     def _block(self, q: np.ndarray, gamma: np.ndarray, out: np.ndarray | None) -> None:
         """Gamma of n postures into ``gamma`` (n, K) and, when ``out`` is given,
-        dGamma/dq into it (n, K, J), in the transposed layout of :meth:`_batch_layout`."""
+        dGamma/dq into it (n, K, J), in the transposed :class:`BatchLayout`."""
         n = len(q)
         ws = self._workspace(n, q.dtype)
         qt, x, h1, h2, h3, z = ws["qt"], ws["x"], ws["h1"], ws["h2"], ws["h3"], ws["z"]
-        l1, l2, l3, lo = self.layers
+        lay = self.layout
         qt[:-1] = q.T
-        np.take(qt, self.rows, axis=0, out=x)
-        np.matmul(l1, x, out=h1)
+        np.take(qt, lay.rows, axis=0, out=x)
+        np.matmul(lay.l1, x, out=h1)
         np.tanh(h1, out=h1)
-        np.matmul(l2, h1, out=h2)
+        np.matmul(lay.l2, h1, out=h2)
         np.tanh(h2, out=h2)
-        np.matmul(l3, h2, out=h3)
+        np.matmul(lay.l3, h2, out=h3)
         np.tanh(h3, out=h3)
-        np.matmul(lo, h3, out=z)
-        np.add(z[:, 0, :].T, self.fw.b, out=gamma)
+        np.matmul(lay.lo, h3, out=z)
+        np.add(z[:, 0, :].T, lay.b, out=gamma)
         if out is None:
             return
-        b1, b2, b3, bo = self.back
         g1, g2 = ws["g1"], ws["g2"]
         a1, a2 = h1[:, :-1], h2[:, :-1]  # without the bias neurons
         for h in (h3, a2, a1):  # 1 - h^2, in place: the activations are not needed again
             np.multiply(h, h, out=h)
             np.subtract(1.0, h, out=h)
-        np.multiply(h3, bo, out=h3)
-        np.matmul(b3, h3, out=g2)
+        np.multiply(h3, lay.wcol, out=h3)
+        np.matmul(lay.w3t, h3, out=g2)
         g2 *= a2
-        np.matmul(b2, g2, out=g1)
+        np.matmul(lay.w2t, g2, out=g1)
         g1 *= a1
         # the last product written straight into out (n, K, J): BLAS reads g1
         # transposed and writes rows of stride K * J, so no transpose pass is needed
-        np.matmul(g1.transpose(0, 2, 1), b1, out=out.transpose(1, 0, 2))
+        np.matmul(g1.transpose(0, 2, 1), lay.w1, out=out.transpose(1, 0, 2))
 
 
 class NumbaKernel:
@@ -193,7 +209,11 @@ class NumbaKernel:
 
 
 class TorchKernel:
-    """Batches in torch (CPU or CUDA), same arithmetic, no autograd."""
+    """Batches in torch (CPU or CUDA) on the same :class:`BatchLayout`, no autograd.
+
+    On the CPU blocks of :data:`BATCH_CHUNK` postures keep the activations in cache
+    (torch threads each matmul itself); on CUDA blocks of :data:`CUDA_CHUNK` only bound
+    the memory."""
 
     def __init__(self, weights: FusedWeights, device: str = "cpu") -> None:
         import torch
@@ -202,32 +222,36 @@ class TorchKernel:
         if device == "cuda" and not torch.cuda.is_available():
             raise ValueError("device 'cuda' asked for, but torch sees no CUDA device")
         self.device = torch.device(device)
-        t = {k: torch.as_tensor(getattr(weights, k), device=self.device)
-             for k in weights.__dataclass_fields__}
-        k, h1, j = weights.w1.shape
-        self.w1t = t["w1"].reshape(k * h1, j).T.contiguous()
-        self.b1 = t["b1"].reshape(-1)
-        self.w2, self.w2t = t["w2"], t["w2"].transpose(1, 2).contiguous()
-        self.w3, self.w3t = t["w3"], t["w3"].transpose(1, 2).contiguous()
-        self.w1 = t["w1"]
-        self.b2, self.b3 = t["b2"][:, None, :], t["b3"][:, None, :]
-        self.w, self.b = t["w"], t["b"]
-        self.shape1 = (k, h1)
+        lay = BatchLayout.build(weights)
+        self.t = {name: torch.as_tensor(getattr(lay, name), device=self.device)
+                  for name in lay.__dataclass_fields__}
+        self.t["rows"] = self.t["rows"].to(torch.int64).reshape(-1)
+        self.shape = (weights.w1.shape[0], lay.rows.shape[1], weights.w1.shape[1],
+                      weights.w2.shape[1], weights.w1.shape[2])  # K, W + 1, H1, H2, J
+        self.chunk = CUDA_CHUNK if self.device.type == "cuda" else BATCH_CHUNK
 
     def batch(self, q, grad: bool):
         """``q``: a tensor (N, J) on this device, or an array; returns tensors."""
-        torch = self.torch
+        torch, t = self.torch, self.t
+        k, w, n1, n2, j = self.shape
         with torch.no_grad():
-            q = torch.as_tensor(q, device=self.device, dtype=self.w.dtype)
+            q = torch.as_tensor(q, device=self.device, dtype=t["b"].dtype)
             n = len(q)
-            h1 = torch.tanh(torch.addmm(self.b1, q, self.w1t)).reshape(n, *self.shape1)
-            h1 = h1.transpose(0, 1)
-            h2 = torch.tanh(torch.baddbmm(self.b2, h1, self.w2t))
-            h3 = torch.tanh(torch.baddbmm(self.b3, h2, self.w3t))
-            gamma = (torch.bmm(h3, self.w[:, :, None])[:, :, 0] + self.b[:, None]).T
-            if not grad:
-                return gamma, None
-            g = self.w[:, None, :] * (1.0 - h3 * h3)
-            g = torch.bmm(g, self.w3) * (1.0 - h2 * h2)
-            g = torch.bmm(g, self.w2) * (1.0 - h1 * h1)
-            return gamma, torch.bmm(g, self.w1).transpose(0, 1)
+            gamma = torch.empty((n, k), device=self.device, dtype=q.dtype)
+            out = torch.empty((n, k, j), device=self.device, dtype=q.dtype) if grad else None
+            ones = torch.ones((1, min(n, self.chunk)), device=self.device, dtype=q.dtype)
+            for s in range(0, n, self.chunk):
+                qs = q[s:s + self.chunk]
+                m = len(qs)
+                x = torch.cat([qs.T, ones[:, :m]]).index_select(0, t["rows"]).view(k, w, m)
+                h1 = torch.bmm(t["l1"], x).tanh_()
+                h2 = torch.bmm(t["l2"], h1).tanh_()
+                h3 = torch.bmm(t["l3"], h2).tanh_()
+                gamma[s:s + m] = torch.bmm(t["lo"], h3)[:, 0, :].T + t["b"]
+                if not grad:
+                    continue
+                a1, a2 = h1[:, :n1], h2[:, :n2]  # without the bias neurons
+                g = torch.bmm(t["w3t"], (1.0 - h3 * h3) * t["wcol"]) * (1.0 - a2 * a2)
+                g = torch.bmm(t["w2t"], g) * (1.0 - a1 * a1)
+                out[s:s + m] = torch.bmm(g.transpose(1, 2), t["w1"]).transpose(0, 1)
+            return gamma, out
