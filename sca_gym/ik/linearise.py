@@ -12,7 +12,9 @@ pinocchio objects this was ~4 us per task, a third of an IK iteration's time.
 skew part.
 
 ``normal_equations`` forms the cost of the soft tasks with the slack eliminated,
-``H = R + 2 J_s^T W J_s`` and ``g = -2 J_s^T W e_s``, over the soft rows of J.
+``H = R + 2 J_s^T W J_s`` and ``g = -2 J_s^T W e_s``, over the soft rows of J;
+``qp_terms`` adds the hard rows and the step's box, so that an iteration hands its QP
+over after one compiled call (the fancy indexing and clipping it replaces cost ~15 us).
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ _KERNELS: dict | None = None
 
 
 def kernels() -> dict:
-    """``{"log3": log3(R) -> w (3,), "task_errors": ..., "normal_equations": ...}``,
+    """``{"log3": log3(R) -> w (3,), "task_errors": ..., "normal_equations": ...,
+    "qp_terms": ...}``,
     compiled once (numba, cached on disk)."""
     global _KERNELS
     if _KERNELS is None:
@@ -107,4 +110,26 @@ def _compile() -> dict:  # pragma: no cover - compiled code
             H[i, i] += 2.0 * damping
         return H, g
 
-    return {"log3": log3, "task_errors": task_errors, "normal_equations": normal_equations}
+    @numba.njit(cache=True, nogil=True, fastmath={"contract"})
+    def qp_terms(J, e, soft, w, damping, hard, joints, lower_j, upper_j, max_step, lower,
+                 upper):
+        """One iteration's QP blocks in one call: ``normal_equations`` over the rows
+        ``soft``, the equalities ``A = J[hard], b = e[hard]``, and the step's box on the
+        joints (the last columns), written into ``lower`` and ``upper``: the distance
+        to the joint limits, clipped to +/- ``max_step``."""
+        H, g = normal_equations(J, e, soft, w, damping)
+        n = J.shape[1]
+        A = np.empty((len(hard), n))
+        b = np.empty(len(hard))
+        for k in range(len(hard)):
+            for j in range(n):
+                A[k, j] = J[hard[k], j]
+            b[k] = e[hard[k]]
+        off = n - len(joints)
+        for i in range(len(joints)):
+            lower[off + i] = max(lower_j[i] - joints[i], -max_step)
+            upper[off + i] = min(upper_j[i] - joints[i], max_step)
+        return H, g, A, b
+
+    return {"log3": log3, "task_errors": task_errors, "normal_equations": normal_equations,
+            "qp_terms": qp_terms}

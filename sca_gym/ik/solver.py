@@ -104,7 +104,7 @@ class DifferentialIK:
         self.nv = len(self._iv)
         self._lower, self._upper = self.robot.lower, self.robot.upper
         self._task_errors = kernels()["task_errors"]
-        self._normal_equations = kernels()["normal_equations"]
+        self._qp_terms = kernels()["qp_terms"]
 
     # -- kinematics at the current configuration ---------------------------------------
     def _update(self, qf: np.ndarray, need_com: bool) -> None:
@@ -201,38 +201,38 @@ class DifferentialIK:
         q = self.check_configuration(q0)
         plan = self._plan(tasks)
         nv = self.nv
-        R = 2.0 * self.damping * np.eye(nv)
         soft_rows = np.flatnonzero(~plan.hard)
+        hard_rows = np.flatnonzero(plan.hard)
         lower = np.full(nv, -BASE_BOUND)
         upper = np.full(nv, BASE_BOUND)
         failures: list[tuple[int, str]] = []
         done = 0
         start = time.perf_counter()
         qf = self._q_full
-        soft, hard = ~plan.hard, plan.hard
         for it in range(self.iterations):
             qf[self._iq] = q
             J, e = self._linearise(plan, qf)
             terms = self.collision.terms(self, q[7:])
-            if terms.soft_J is None:
-                H, g = self._normal_equations(J, e, soft_rows, plan.soft_w, self.damping)
-            else:  # soft collision rows (repulsion) join the task rows
-                Js = np.vstack([J[soft], terms.soft_J])
-                es = np.concatenate([e[soft], terms.soft_e])
-                JtW = Js.T * np.concatenate([plan.soft_w, terms.soft_w])
-                H = R + 2.0 * (JtW @ Js)
-                g = -2.0 * (JtW @ es)
-            lower[6:] = np.maximum(self._lower - q[7:], -self.max_step)
-            upper[6:] = np.minimum(self._upper - q[7:], self.max_step)
-            res = self.solver.solve(H, g, J[hard], e[hard], terms.C, terms.d, lower, upper)
+            rows, soft, w = J, e, plan.soft_w
+            if terms.soft_J is not None:  # soft collision rows (repulsion) join the tasks
+                rows, soft = np.vstack([J, terms.soft_J]), np.concatenate([e, terms.soft_e])
+                w = np.concatenate([w, terms.soft_w])
+                soft_all = np.concatenate([soft_rows, len(J) + np.arange(len(terms.soft_e))])
+            H, g, A_eq, b_eq = self._qp_terms(
+                rows, soft, soft_rows if terms.soft_J is None else soft_all, w,
+                self.damping, hard_rows, q[7:], self._lower, self._upper, self.max_step,
+                lower, upper)
+            res = self.solver.solve(H, g, A_eq, b_eq, terms.C, terms.d, lower, upper)
             if not res.ok:
                 failures.append((it, res.status))
                 break
             dq = res.x
             self._v_full[self._iv] = dq
             q_new = pin.integrate(self.model, qf, self._v_full)[self._iq]
-            # Solver tolerances leave joints a hair outside their limits.
-            np.clip(q_new[7:], self._lower, self._upper, out=q_new[7:])
+            # Solver tolerances leave joints a hair outside their limits (two ufuncs:
+            # np.clip's Python wrapper costs more than the clipping).
+            joints = q_new[7:]
+            np.minimum(np.maximum(joints, self._lower, out=joints), self._upper, out=joints)
             q = q_new
             done += 1
             if self.tol is not None and np.max(np.abs(dq)) < self.tol:
