@@ -204,3 +204,32 @@ def test_compiled_log3_is_pinocchios_rotation_vector():
             assert min(np.abs(w - ref).max(), np.abs(w + ref).max()) < 1e-9
         else:
             np.testing.assert_allclose(w, ref, atol=1e-9)
+
+
+def test_compiled_frame_jacobians_are_pinocchios(robot):
+    """The IK builds its frames' LOCAL_WORLD_ALIGNED Jacobians from pinocchio's joint
+    Jacobians (data.J) over each frame's supporting joints: equal to getFrameJacobian
+    for hands, feet, torso and head frames at random floating-base configurations."""
+    import pinocchio as pin
+
+    from sca_gym.ik.linearise import kernels
+
+    ik = DifferentialIK(robot, solver="daqp")
+    model, data = ik.model, ik.data
+    names = ["l_hand", "r_hand", "l_sole", "r_sole", "chest", "root_link", "head",
+             "l_elbow_1", "r_lower_leg"]
+    fids = [ik.kin.frame_id(n) for n in names]
+    support = ik._support(fids)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        pin.computeJointJacobians(model, data, q)
+        placements = np.array([pin.updateFramePlacement(model, data, f).homogeneous
+                               for f in fids])
+        jcom = rng.normal(size=(3, model.nv))
+        stack = np.full((6 * len(fids) + 3, model.nv), np.nan)
+        kernels()["frame_jacobians"](ik._joint_J, support, placements, jcom, stack)
+        for i, f in enumerate(fids):
+            ref = pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)
+            np.testing.assert_allclose(stack[6 * i:6 * i + 6], ref, atol=1e-12)
+        assert np.array_equal(stack[-3:], jcom)

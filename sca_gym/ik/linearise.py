@@ -66,10 +66,42 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         return theta * a / np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
     @numba.njit(cache=True, nogil=True)
-    def task_errors(placements, kinds, slots, target_p, target_R, com, e):
+    def frame_jacobians(joint_J, support, placements, jcom, stack):
+        """``stack`` (6F + 3, nv): per frame i the LOCAL_WORLD_ALIGNED Jacobian at its
+        origin p_i, from the joints' WORLD Jacobians ``joint_J`` (6, nv; pinocchio's
+        data.J) over the columns of the joints that ``support`` it (F, nv):
+        ``[v; w] = [J_v + J_w x p_i; J_w]``; then the CoM Jacobian ``jcom`` (3, nv)."""
+        nv = joint_J.shape[1]
+        for f in range(len(placements)):
+            px, py, pz = placements[f, 0, 3], placements[f, 1, 3], placements[f, 2, 3]
+            r = 6 * f
+            for c in range(nv):
+                if support[f, c]:
+                    wx, wy, wz = joint_J[3, c], joint_J[4, c], joint_J[5, c]
+                    stack[r, c] = joint_J[0, c] + wy * pz - wz * py
+                    stack[r + 1, c] = joint_J[1, c] + wz * px - wx * pz
+                    stack[r + 2, c] = joint_J[2, c] + wx * py - wy * px
+                    stack[r + 3, c], stack[r + 4, c], stack[r + 5, c] = wx, wy, wz
+                else:
+                    for i in range(6):
+                        stack[r + i, c] = 0.0
+        r = 6 * len(placements)
+        for i in range(3):
+            for c in range(nv):
+                stack[r + i, c] = jcom[i, c]
+
+    @numba.njit(cache=True, nogil=True)
+    def task_errors(placements, kinds, slots, target_p, target_R, com, e, joint_J, support,
+                    jcom, stack, flat, J):
         """e (3T,): per task k, from the placement (F, 4, 4) of its frame slots[k] and
         its target (target_p[k] (3,) for position and com, target_R[k] (3, 3) for
-        orientation)."""
+        orientation); and the task rows J (3T, n): the entries ``flat`` of ``stack``,
+        which :func:`frame_jacobians` fills first. One call instead of a pinocchio
+        getFrameJacobian (a fresh array) and a copy per frame, and an np.take."""
+        frame_jacobians(joint_J, support, placements, jcom, stack)
+        sf, Jf = stack.reshape(-1), J.reshape(-1)
+        for i in range(len(flat)):
+            Jf[i] = sf[flat[i]]
         for k in range(len(kinds)):
             if kinds[k] == POSITION:
                 for i in range(3):
@@ -131,5 +163,5 @@ def _compile() -> dict:  # pragma: no cover - compiled code
             upper[off + i] = min(upper_j[i] - joints[i], max_step)
         return H, g, A, b
 
-    return {"log3": log3, "task_errors": task_errors, "normal_equations": normal_equations,
-            "qp_terms": qp_terms}
+    return {"log3": log3, "task_errors": task_errors, "frame_jacobians": frame_jacobians,
+            "normal_equations": normal_equations, "qp_terms": qp_terms}

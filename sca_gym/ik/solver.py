@@ -103,6 +103,9 @@ class DifferentialIK:
         self._v_full = np.zeros(self.model.nv)
         self.nv = len(self._iv)
         self._lower, self._upper = self.robot.lower, self.robot.upper
+        # pinocchio's data.J is a view that computeJointJacobians updates in place
+        self._joint_J = self.data.J
+        self._no_jcom, self._no_com = np.zeros((3, self.model.nv)), np.zeros(3)
         self._task_errors = kernels()["task_errors"]
         self._qp_terms = kernels()["qp_terms"]
 
@@ -149,6 +152,17 @@ class DifferentialIK:
         e = self._linearise(self._plan(tasks), qf)[1]
         return {t.name: float(np.linalg.norm(e[3 * k:3 * k + 3])) for k, t in enumerate(tasks)}
 
+    def _support(self, frame_ids: list[int]) -> np.ndarray:
+        """(F, nv of the model): the velocity columns of the joints from the root to
+        each frame's parent joint (the columns its Jacobian has)."""
+        out = np.zeros((len(frame_ids), self.model.nv), dtype=bool)
+        for i, fid in enumerate(frame_ids):
+            for j in self.model.supports[self.model.frames[fid].parentJoint]:
+                if j > 0:
+                    joint = self.model.joints[j]
+                    out[i, joint.idx_v:joint.idx_v + joint.nv] = True
+        return out
+
     def _plan(self, tasks: Sequence[Task]) -> _Plan:
         frames = sorted({t.frame for t in tasks if t.frame})
         slot = {f: i for i, f in enumerate(frames)}
@@ -175,25 +189,22 @@ class DifferentialIK:
                      flat=(rows[:, None] * self.model.nv + self._iv[None, :]).ravel(),
                      stack=np.zeros((n_stack, self.model.nv)),
                      placements=np.empty((len(frames), 4, 4)),
+                     support=self._support([self.kin.frame_id(f) for f in frames]),
                      J=np.empty((len(rows), len(self._iv))), e=np.empty(len(rows)),
                      hard=hard, soft_w=w[~hard], need_com=any(t.kind == "com" for t in tasks))
 
     def _linearise(self, plan: _Plan, qf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """All task rows (3T, 35) and errors (3T,) at ``qf``, in task order (buffers of
         ``plan``, overwritten by the next call)."""
-        model, data, lwa = self.model, self.data, pin.LOCAL_WORLD_ALIGNED
+        model, data = self.model, self.data
         self._update(qf, plan.need_com)
-        stack, placements = plan.stack, plan.placements
+        placements = plan.placements
         for i, fid in enumerate(plan.frame_ids):
             placements[i] = pin.updateFramePlacement(model, data, fid).homogeneous
-            stack[6 * i:6 * i + 6] = pin.getFrameJacobian(model, data, fid, lwa)
-        com = np.zeros(3)
-        if plan.need_com:
-            stack[-3:] = self._jcom
-            com = self._com
-        np.take(stack, plan.flat, out=plan.J.reshape(-1))
+        jcom, com = (self._jcom, self._com) if plan.need_com else (self._no_jcom, self._no_com)
         self._task_errors(placements, plan.kinds, plan.slots, plan.target_p, plan.target_R,
-                          com, plan.e)
+                          com, plan.e, self._joint_J, plan.support, jcom, plan.stack,
+                          plan.flat, plan.J)
         return plan.J, plan.e
 
     def solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
@@ -255,6 +266,7 @@ class _Plan:
     flat: np.ndarray  # flat indices of the task rows x velocity columns into ``stack``
     stack: np.ndarray  # (6F + 3, nv of the model): frame Jacobians, then the CoM's
     placements: np.ndarray  # (F, 4, 4) frame placements
+    support: np.ndarray  # (F, nv of the model) the columns of each frame's Jacobian
     J: np.ndarray  # (3T, 35) task rows
     e: np.ndarray  # (3T,) task errors
     hard: np.ndarray
