@@ -58,7 +58,8 @@ def _kernels() -> dict:
     """Compiled helpers: ``implied`` (:func:`implied_by_bounds`), ``daqp_arrays``,
     DAQP's stacked constraints from the blocks in one call (as numpy calls these were
     ~30 us of an IK iteration), and ``first_set`` and ``check``, the lazy rows'
-    bookkeeping of :class:`DAQPSolver`."""
+    bookkeeping of :class:`DAQPSolver` (``first_round``: the first set and its arrays in
+    one call, each call of a compiled function costing ~1-2 us)."""
     global _KERNELS
     if _KERNELS is None:
         import numba
@@ -121,7 +122,15 @@ def _kernels() -> dict:
                 active[i] = use[i] and s <= 1e-7
             return added, finite, active
 
+        @numba.njit(cache=True, nogil=True)
+        def first_round(A_eq, b_eq, C, d, lower, upper, working):  # pragma: no cover
+            """``first_set`` and the first round's ``daqp_arrays`` in one call."""
+            candidate, use = first_set(C, d, lower, upper, working)
+            A, bu, bl, sense = daqp_arrays(A_eq, b_eq, C, d, lower, upper, use)
+            return candidate, use, A, bu, bl, sense
+
         _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays, "first_set": first_set,
+                    "first_round": first_round,
                     "check": check}
     return _KERNELS
 
@@ -160,8 +169,8 @@ class DAQPSolver(QPSolver):
         self.iter_limit = iter_limit
         self.tol = tol  #: violation of a row left out that sends it to DAQP
         k = _kernels()
-        self._arrays, self._first_set, self._check = (k["daqp_arrays"], k["first_set"],
-                                                      k["check"])
+        self._arrays, self._first_round, self._check = (k["daqp_arrays"], k["first_round"],
+                                                        k["check"])
         self._working = np.zeros(0, dtype=bool)
         self.rounds = 0  #: DAQP solves in the last call (1 when the working set was right)
 
@@ -171,11 +180,11 @@ class DAQPSolver(QPSolver):
         b_eq = np.asarray(b_eq, dtype=float)
         C = np.asarray(C, dtype=float).reshape(-1, n)
         d = np.asarray(d, dtype=float)
-        candidate, use = self._first_set(C, d, lower, upper, self._working)
+        candidate, use, A, bu, bl, sense = self._first_round(A_eq, b_eq, C, d, lower, upper,
+                                                             self._working)
         self.rounds = 0
         while True:
             self.rounds += 1
-            A, bu, bl, sense = self._arrays(A_eq, b_eq, C, d, lower, upper, use)
             x, _, flag, _ = self._daqp.solve(H, g, A, bu, bl, sense,
                                              iter_limit=self.iter_limit)
             added, finite, active = self._check(C, d, x, candidate, use, self.tol)
@@ -184,6 +193,7 @@ class DAQPSolver(QPSolver):
                 return QPResult(None, False, f"daqp exitflag {flag}")
             if not added:
                 break
+            A, bu, bl, sense = self._arrays(A_eq, b_eq, C, d, lower, upper, use)
         self._working = active  # the rows active at this optimum
         return QPResult(np.asarray(x), True, "solved")
 
