@@ -34,7 +34,8 @@ def test_bench_checkers_writes_table_json_and_png(model_dir, tmp_path, capsys):
     rows = report["checkers"]
     for name in ("mesh exact", "mesh cascade", "pybullet getClosestPoints",
                  "learned numpy single (Gamma+grad)", "learned numba single (Gamma+grad)",
-                 "learned numba single float32 (Gamma+grad)", "learned numpy batch",
+                 "learned numba single float32 (Gamma+grad)",
+                 "learned numba single float32, warm loop", "learned numpy batch",
                  "learned numpy batch float32",
                  "learned torch batch cpu float32"):
         assert rows[name]["per_posture_s"] > 0, name

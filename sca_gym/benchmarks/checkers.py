@@ -44,6 +44,20 @@ def _repeat_single(fns: dict, repeats: int = 20) -> dict:
     return {name: np.array(t) for name, t in times.items()}
 
 
+def _warm_loop(fn, q, rounds: int = 50) -> float:
+    """Median over ``rounds`` of the mean time per call of ``fn`` on every posture of
+    ``q`` in a row (the single calls take microseconds, near the timer's resolution)."""
+    for x in q[:10]:
+        fn(x)
+    means = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for x in q:
+            fn(x)
+        means.append((time.perf_counter() - t) / len(q))
+    return float(np.median(means))
+
+
 def _throughput(fn, q, repeats: int = 3) -> float:
     """Postures per second of a batch call (best of ``repeats``)."""
     fn(q[:1000])
@@ -100,6 +114,11 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
                                                       q.astype(np.float32))})
     for name, t in singles.items():
         rows[name] = {"per_posture_s": float(np.median(t)), **score}
+    # The same float32 call back to back, as in an inner loop that does little else:
+    # the turns above let the numpy path evict its weights and branch history.
+    q32 = q.astype(np.float32)
+    rows["learned numba single float32, warm loop"] = {  # Gamma+grad
+        "per_posture_s": _warm_loop(numba32.gamma_and_grad, q32), **score}
     qb32 = qb.astype(np.float32)
     for name, b, data in (("numpy batch", boundary, qb),
                           ("numpy batch float32", Boundary.load(models, margin, robot,
