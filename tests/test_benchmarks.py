@@ -76,6 +76,7 @@ def test_bench_ik_reports_table_iii_with_pictures(tmp_path, capsys):
     assert set(report["methods"]) == {"none-15", "learned-15", "jacobian-15", "jacobian-30"}
     for row in report["methods"].values():
         assert set(row["median_ms"]) == {"daqp", "osqp", "proxsuite"}
+        assert row["median_ms_warm"] > 0
         assert 0 <= row["r_c"] <= 1 and row["d_cm"] > 0
     assert report["methods"]["none-15"]["r_c"] > report["methods"]["learned-15"]["r_c"]
     assert (tmp_path / "ik.png").stat().st_size > 10_000

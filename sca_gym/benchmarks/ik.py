@@ -11,7 +11,10 @@ and the final posture is checked by the exact :class:`MeshChecker` over all chec
 pairs with no margin (contact: mesh distance 0). Reported per method: collision rate
 r_c, mean hand error d = (|e_l| + |e_r|) / 2, median IK time per back end (all back
 ends run the same boxes side by side on the first ``timing_trials`` boxes; the default
-back end runs every box), QP failures. Outputs: table, JSON, PNG chart, and two
+back end runs every box; "warm": on those first boxes the default back end solves each
+box a second time at once, so that the time is the IK's own and not that of a cache
+emptied by the mesh checks and the repulsion baseline's FCL queries run in between),
+QP failures. Outputs: table, JSON, PNG chart, and two
 posture pictures (a no-SCA collision and the learned result for the same box).
 """
 
@@ -67,7 +70,7 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
     q0 = pickup.standing_configuration(robot)
     boxes = pickup.sample_boxes(trials, seed, box_range)
     rows = {m: {"collided": [], "d": [], "seconds": {s: [] for s in solvers},
-                "failures": {s: 0 for s in solvers}} for m in table}
+                "warm": [], "failures": {s: 0 for s in solvers}} for m in table}
     example = None
     for i, box in enumerate(tqdm(boxes, desc="bench ik", unit="box", disable=not progress)):
         tasks = pickup.pickup_tasks(robot, q0, box)
@@ -79,6 +82,8 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
                 rows[m]["failures"][s] += int(not result.ok)
                 if s == solver:
                     finals[m] = result
+            if i < timing_trials:  # the same solve again at once: caches warm
+                rows[m]["warm"].append(iks[m, solver].solve(q0, tasks).seconds)
             r = finals[m]
             rows[m]["collided"].append(bool(checker.in_collision(r.joints, CONTACT)))
             rows[m]["d"].append(pickup.hand_error(r.errors))
@@ -98,10 +103,14 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
             "r_c": float(col.mean()), "r_c_collided": int(col.sum()),
             "d_cm": float(np.mean(row["d"]) * 100), "d_cm_std": float(np.std(row["d"]) * 100),
             "median_ms": {s: float(np.median(t) * 1e3) for s, t in row["seconds"].items()},
+            "median_ms_warm": float(np.median(row["warm"]) * 1e3),
             "qp_failures": row["failures"], "paper_r_c_d_ms": PAPER[m]}
     base = report["methods"]["none-15"]["median_ms"][solver]
     report["learned_over_none_time"] = report["methods"]["learned-15"]["median_ms"][
         solver] / base
+    report["learned_over_none_time_warm"] = (
+        report["methods"]["learned-15"]["median_ms_warm"]
+        / report["methods"]["none-15"]["median_ms_warm"])
     if pictures and example is not None:
         os.makedirs(pictures, exist_ok=True)
         i, box, q_none, q_learned = example
@@ -124,16 +133,21 @@ def print_table(report: dict) -> None:
     solvers = list(next(iter(report["methods"].values()))["median_ms"])
     print(f"\nPick-up IK benchmark, {report['trials']} boxes (seed {report['seed']}); "
           f"collision = exact mesh contact; times: median per IK call [ms]")
+    warm = f"{report['default_solver']} warm"
     head = f"{'method':<13}{'r_c [%]':>9}{'d [cm]':>8}" + "".join(
-        f"{s + ' ms':>13}" for s in solvers) + f"{'QP fails':>12}   paper (r_c, d, ms)"
+        f"{s + ' ms':>13}" for s in solvers) + f"{warm:>13}{'QP fails':>12}   " \
+        "paper (r_c, d, ms)"
     print(head)
     for m, row in report["methods"].items():
         print(f"{m:<13}{row['r_c'] * 100:>9.2f}{row['d_cm']:>8.2f}"
               + "".join(f"{row['median_ms'][s]:>13.3f}" for s in solvers)
+              + f"{row['median_ms_warm']:>13.3f}"
               + f"{'/'.join(str(v) for v in row['qp_failures'].values()):>12}   "
               f"{row['paper_r_c_d_ms']}")
     print(f"learned / none IK time ({report['default_solver']}): "
-          f"{report['learned_over_none_time']:.3f}")
+          f"{report['learned_over_none_time']:.3f}; warm (each solve repeated at once, "
+          f"first {report['timing_trials']} boxes): "
+          f"{report['learned_over_none_time_warm']:.3f}")
     for path in report.get("pictures", []):
         print(f"picture: {path}")
 
