@@ -114,8 +114,8 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
                                                       q.astype(np.float32))})
     for name, t in singles.items():
         rows[name] = {"per_posture_s": float(np.median(t)), **score}
-    # The same float32 call back to back, as in an inner loop that does little else:
-    # the turns above let the numpy path evict its weights and branch history.
+    # The same float32 call back to back, as in an inner loop that does little else
+    # (the turns above may leave its weights out of cache).
     q32 = q.astype(np.float32)
     rows["learned numba single float32, warm loop"] = {  # Gamma+grad
         "per_posture_s": _warm_loop(numba32.gamma_and_grad, q32), **score}
