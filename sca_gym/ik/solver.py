@@ -224,15 +224,14 @@ class DifferentialIK:
             qf[self._iq] = q
             J, e = self._linearise(plan, qf)
             terms = self.collision.terms(self, q[7:])
-            rows, soft, w = J, e, plan.soft_w
+            rows, errors, soft, weights = J, e, soft_rows, plan.soft_w
             if terms.soft_J is not None:  # soft collision rows (repulsion) join the tasks
-                rows, soft = np.vstack([J, terms.soft_J]), np.concatenate([e, terms.soft_e])
-                w = np.concatenate([w, terms.soft_w])
-                soft_all = np.concatenate([soft_rows, len(J) + np.arange(len(terms.soft_e))])
+                rows, errors = np.vstack([J, terms.soft_J]), np.concatenate([e, terms.soft_e])
+                soft = np.concatenate([soft_rows, len(J) + np.arange(len(terms.soft_e))])
+                weights = np.concatenate([weights, terms.soft_w])
             H, g, A_eq, b_eq = self._qp_terms(
-                rows, soft, soft_rows if terms.soft_J is None else soft_all, w,
-                self.damping, hard_rows, q[7:], self._lower, self._upper, self.max_step,
-                lower, upper)
+                rows, errors, soft, weights, self.damping, hard_rows, q[7:], self._lower,
+                self._upper, self.max_step, lower, upper)
             res = self.solver.solve(H, g, A_eq, b_eq, terms.C, terms.d, lower, upper)
             if not res.ok:
                 failures.append((it, res.status))
