@@ -52,7 +52,7 @@ def pack(fw: FusedWeights) -> tuple[np.ndarray, np.ndarray]:
     k, n1, n_joints = fw.w1.shape
     n2, n3 = fw.w2.shape[1], fw.w3.shape[1]
     p1, p2, p3 = (_round_up(n, LANES) for n in (n1, n2, n3))
-    used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
+    used = fw.used_joints()
     width = _round_up(max(len(u) for u in used), ROWS)
     w1t = np.zeros((k, width, p1), dtype=fw.w1.dtype)
     index = np.zeros((k, width), dtype=np.int64)  # padding reads joint 0, weight 0

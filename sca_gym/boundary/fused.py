@@ -83,3 +83,8 @@ class FusedWeights:
     @property
     def n_outputs(self) -> int:
         return self.w1.shape[0]
+
+    def used_joints(self) -> list[np.ndarray]:
+        """Per submodel, the indices of the joints its first layer reads (the columns
+        of ``w1[k]`` with a nonzero weight), in joint order."""
+        return [np.flatnonzero(np.any(w != 0, axis=0)) for w in self.w1]

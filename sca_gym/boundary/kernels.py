@@ -72,7 +72,7 @@ class BatchLayout:
         k, h1, ones_row = fw.w1.shape  # the ones follow the J joints in [q^T; 1]
         h2, h3 = fw.w2.shape[1], fw.w3.shape[1]
         dtype = fw.w1.dtype
-        used = [np.flatnonzero(np.any(fw.w1[i] != 0, axis=0)) for i in range(k)]
+        used = fw.used_joints()
         width = max(len(u) for u in used)
         rows = np.full((k, width + 1), ones_row, dtype=np.intp)
         l1 = np.zeros((k, h1 + 1, width + 1), dtype)
