@@ -107,16 +107,15 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     score = _score(truth, learned)
     numba = Boundary.load(models, margin, robot, backend="numba")
     numba32 = Boundary.load(models, margin, robot, backend="numba", dtype=np.float32)
+    q32 = q.astype(np.float32)
     singles = _repeat_single({
         "learned numpy single (Gamma+grad)": (boundary.gamma_and_grad, q),
         "learned numba single (Gamma+grad)": (numba.gamma_and_grad, q),
-        "learned numba single float32 (Gamma+grad)": (numba32.gamma_and_grad,
-                                                      q.astype(np.float32))})
+        "learned numba single float32 (Gamma+grad)": (numba32.gamma_and_grad, q32)})
     for name, t in singles.items():
         rows[name] = {"per_posture_s": float(np.median(t)), **score}
     # The same float32 call back to back, as in an inner loop that does little else
     # (the turns above may leave its weights out of cache).
-    q32 = q.astype(np.float32)
     rows["learned numba single float32, warm loop"] = {  # Gamma+grad
         "per_posture_s": _warm_loop(numba32.gamma_and_grad, q32), **score}
     qb32 = qb.astype(np.float32)

@@ -182,14 +182,15 @@ class DifferentialIK:
         target_p, target_R = np.zeros((len(tasks), 3)), np.zeros((len(tasks), 3, 3))
         for k, t in enumerate(tasks):
             (target_R if t.kind == "orientation" else target_p)[k] = t.target
-        return _Plan(frame_ids=[self.kin.frame_id(f) for f in frames],
+        frame_ids = [self.kin.frame_id(f) for f in frames]
+        return _Plan(frame_ids=frame_ids,
                      kinds=np.array([kinds[t.kind] for t in tasks], dtype=np.int64),
                      slots=np.array([slot.get(t.frame, -1) for t in tasks], dtype=np.int64),
                      target_p=target_p, target_R=target_R,
                      flat=(rows[:, None] * self.model.nv + self._iv[None, :]).ravel(),
                      stack=np.zeros((n_stack, self.model.nv)),
                      placements=np.empty((len(frames), 4, 4)),
-                     support=self._support([self.kin.frame_id(f) for f in frames]),
+                     support=self._support(frame_ids),
                      J=np.empty((len(rows), len(self._iv))), e=np.empty(len(rows)),
                      hard=hard, soft_w=w[~hard], need_com=any(t.kind == "com" for t in tasks))
 
