@@ -139,9 +139,8 @@ def _kernels() -> dict:
             A, bu, bl, sense = daqp_arrays(A_eq, b_eq, C, d, lower, upper, use)
             return candidate, use, A, bu, bl, sense
 
-        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays, "first_set": first_set,
-                    "first_round": first_round,
-                    "check": check}
+        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays,
+                    "first_round": first_round, "check": check}
     return _KERNELS
 
 

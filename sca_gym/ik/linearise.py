@@ -27,7 +27,7 @@ _KERNELS: dict | None = None
 
 
 def kernels() -> dict:
-    """``{"log3": log3(R) -> w (3,), "task_errors": ..., "normal_equations": ...,
+    """``{"log3": log3(R) -> w (3,), "task_errors": ..., "frame_jacobians": ...,
     "qp_terms": ...}``,
     compiled once (numba, cached on disk)."""
     global _KERNELS
@@ -164,4 +164,4 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         return H, g, A, b
 
     return {"log3": log3, "task_errors": task_errors, "frame_jacobians": frame_jacobians,
-            "normal_equations": normal_equations, "qp_terms": qp_terms}
+            "qp_terms": qp_terms}
