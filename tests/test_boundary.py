@@ -112,6 +112,34 @@ def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
     assert isinstance(g, torch.Tensor)
 
 
+def test_native_kernel_matches_the_numba_kernel(networks, robot):
+    from sca_gym.boundary.compiled import kernels
+
+    k = kernels()
+    if "single_native" not in k:
+        pytest.skip("the native kernel was not built (no C compiler at install)")
+    q = robot.sample(16, 5)
+    q[3] = robot.lower - 0.3  # outside the limits: the networks extrapolate
+    for dtype, tol in ((np.float64, 1e-13), (np.float32, 1e-5)):
+        params, ints = Boundary(networks, robot, backend="numba", dtype=dtype).packed
+        for x in q.astype(dtype):
+            g, d, ok = k["single_native"](x, params, ints, True)
+            g_ref, d_ref, _ = k["single_numba"](x, params, ints, True)
+            assert ok and g.dtype == d.dtype == dtype
+            np.testing.assert_allclose(g, g_ref, rtol=tol, atol=tol)
+            np.testing.assert_allclose(d, d_ref, rtol=tol, atol=tol * 10)
+            g_only, d_none, _ = k["single_native"](x, params, ints, False)
+            assert d_none.shape == (0, 29)
+            np.testing.assert_array_equal(g_only, g)
+        strided = np.stack([q[0], q[1]], axis=1).astype(dtype)[:, 0]  # not contiguous
+        np.testing.assert_allclose(k["single_native"](strided, params, ints, True)[0],
+                                   k["single_numba"](q[0].astype(dtype), params, ints,
+                                                     True)[0], rtol=tol, atol=tol)
+        bad = q[0].astype(dtype)
+        bad[28] = np.inf
+        assert not k["single_native"](bad, params, ints, True)[2]
+
+
 def test_mirrored_submodels_use_the_partners_network(networks, robot):
     learned = {k: n for k, n in networks.items() if submodel(k).learned}
     assert sorted(learned) == [1, 2, 3, 4, 8, 9]

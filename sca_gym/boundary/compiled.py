@@ -17,6 +17,11 @@ than numpy's BLAS matmuls and SIMD tanh in float32.
 ``tanh(2y) = 2t / (1 + t^2)`` carried as a fraction: multiplies, adds and one
 division, no libm call, so it vectorises; within 5e-16 of ``np.tanh`` in float64. Constants are
 float32 literals (all exact in float32) so that a float32 kernel stays in float32.
+
+The same algorithm on the same packing is also written in C (``_native.c``), with each
+layer's accumulators held in vector registers; where it is built, ``single`` is that
+kernel (about 1.5x faster) and the numba loops above remain as ``single_numba``, the
+fallback and the reference the tests compare it with.
 """
 
 from __future__ import annotations
@@ -24,9 +29,11 @@ from __future__ import annotations
 import numpy as np
 
 from .fused import FusedWeights
+from .native import functions as native_functions
 
 LANES = 8  #: hidden widths are padded to multiples of this (one AVX register of float32)
-ROWS = 4  #: weight rows per pass in the layer loops (the used joints are padded to it)
+MAX_WIDTH = 256  #: the native kernel's largest layer (its work vectors, as in _native.c)
+ROWS = 8  #: used joints are padded to a multiple of this (native kernel: one vector of rows)
 
 
 def _pad(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -72,8 +79,9 @@ _KERNELS: dict | None = None
 
 
 def kernels() -> dict:
-    """The compiled kernels, ``{"single": ...}`` (compiled once, cached on disk by
-    numba)."""
+    """The compiled kernels (compiled once, cached on disk by numba): ``single_numba``,
+    ``single_native`` (the C kernel of :mod:`~sca_gym.boundary.native`, where it is built)
+    and ``single``, the native one where present. All take ``(q, params, ints, grad)``."""
     global _KERNELS
     if _KERNELS is None:
         _KERNELS = _compile()
@@ -114,7 +122,7 @@ def _compile() -> dict:  # pragma: no cover - compiled code
 
     @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", inline="always")
     def axpy_rows(acc, x, w, k, n_in, n_out):
-        """acc[i] += sum_j x[j] w[k, j, i], ROWS rows of w per pass over acc."""
+        """acc[i] += sum_j x[j] w[k, j, i], four rows of w per pass over acc."""
         for j in range(0, n_in, 4):
             a0, a1, a2, a3 = x[j], x[j + 1], x[j + 2], x[j + 3]
             for i in range(n_out):
@@ -123,7 +131,7 @@ def _compile() -> dict:  # pragma: no cover - compiled code
 
     @numba.njit(cache=True, nogil=True, fastmath=fast, error_model="numpy", inline="always")
     def dot_rows(out, g, w, k, n_rows, n_in):
-        """out[j] = sum_i w[k, j, i] g[i] (the transpose of axpy_rows), ROWS at a time."""
+        """out[j] = sum_i w[k, j, i] g[i] (the transpose of axpy_rows), four at a time."""
         for j in range(0, n_rows, 4):
             s0 = s1 = s2 = s3 = g[0] * float32(0.0)  # zeros of the working precision
             for i in range(n_in):
@@ -211,4 +219,21 @@ def _compile() -> dict:  # pragma: no cover - compiled code
                 out[k, used[k, t]] = x[t]
         return gamma, out, True
 
-    return {"single": single}
+    out = {"single_numba": single, "single": single}
+    native = native_functions()
+    if native is not None:
+        gamma_f32, gamma_f64 = native
+
+        @jit
+        def single_native(q, p, ints, grad):
+            """As ``single``, through the C kernel."""
+            q = np.ascontiguousarray(q)
+            gamma = np.empty(ints[0], dtype=p.dtype)
+            out = np.zeros((ints[0] if grad else 0, ints[5]), dtype=p.dtype)
+            args = (q.ctypes.data, p.ctypes.data, ints.ctypes.data, gamma.ctypes.data,
+                    out.ctypes.data, np.int32(1 if grad else 0))
+            status = gamma_f32(*args) if p.itemsize == 4 else gamma_f64(*args)
+            return gamma, out, status == 1
+
+        out["single_native"] = out["single"] = single_native
+    return out

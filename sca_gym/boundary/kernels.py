@@ -195,10 +195,13 @@ class NumbaKernel:
     """The compiled single-posture kernel (:mod:`sca_gym.boundary.compiled`)."""
 
     def __init__(self, weights: FusedWeights) -> None:
-        from .compiled import kernels, pack
+        from .compiled import MAX_WIDTH, kernels, pack
 
         self.fw = weights
         self.params, self.ints = pack(weights)
+        if max(self.ints[1:5]) > MAX_WIDTH:  # the native kernel's work vectors
+            raise ValueError(f"backend 'numba' takes layers of at most {MAX_WIDTH} neurons "
+                             f"and joints, got {self.ints[1:5].tolist()}: use backend='numpy'")
         self._single = kernels()["single"]
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:

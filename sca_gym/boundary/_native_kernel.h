@@ -1,0 +1,131 @@
+/* The single-posture kernel of _native.c for one precision: included once per precision
+ * with T (float or double), L (lanes in a 32-byte vector), SUF (name suffix), SHUF2
+ * (two-vector shuffle) and REDUCE (L row sums into one vector) defined. */
+
+#define CAT_(a, b) a##_##b
+#define CAT(a, b) CAT_(a, b)
+#define V CAT(vec, SUF)
+#define VI CAT(ivec, SUF)
+#define BC CAT(broadcast, SUF)
+#define TANH CAT(vtanh, SUF)
+#define LAYER CAT(layer, SUF)
+#define BACK CAT(back, SUF)
+
+typedef T V __attribute__((vector_size(32), aligned(sizeof(T))));  /* unaligned loads */
+typedef IT VI __attribute__((vector_size(32)));
+#define LD(p) (*(const V *)(p))
+#define ST(p, x) (*(V *)(p) = (x))
+
+INLINE V BC(T s) { V z = {0}; return z + s; }
+
+/* tanh(v): a [7/6] Pade approximant at y = v/16, then four doublings
+ * tanh(2y) = 2t / (1 + t^2) carried as one fraction P/Q (one division); the factor c
+ * keeps P and Q near 1. The same formula as the numba kernel (compiled.py). */
+INLINE V TANH(V v) {
+    const V lo = BC((T)-19.0), hi = BC((T)19.0);
+    VI m = v < lo;
+    v = (V)(((VI)lo & m) | ((VI)v & ~m));
+    m = v > hi;
+    v = (V)(((VI)hi & m) | ((VI)v & ~m));
+    const T c = (T)(1.0 / 135135.0);
+    V y = v * (T)0.0625, y2 = y * y;
+    V p = c * y * ((T)135135.0 + y2 * ((T)17325.0 + y2 * ((T)378.0 + y2)));
+    V q = c * ((T)135135.0 + y2 * ((T)62370.0 + y2 * ((T)3150.0 + (T)28.0 * y2)));
+    for (int i = 0; i < 4; i++) {
+        V t = (T)2.0 * p * q;
+        q = p * p + q * q;
+        p = t;
+    }
+    return p / q;
+}
+
+/* h[i0 : i0 + L NV] = tanh(b + sum_j x[j] w[j, :]) with w input-major (n_in, n_out):
+ * NV accumulators per row parity stay in registers over all rows. */
+#define TILE(NV) do {                                                                    \
+        V a[NV], e[NV];                                                                  \
+        for (int u = 0; u < NV; u++) { a[u] = LD(b + i0 + L * u); e[u] = BC(0); }        \
+        for (int j = 0; j < n_in; j += 2) {                                              \
+            const V xa = BC(x[j]), xb = BC(x[j + 1]);                                    \
+            const T *r = w + (long)j * n_out + i0;                                       \
+            for (int u = 0; u < NV; u++) {                                               \
+                a[u] += xa * LD(r + L * u);                                              \
+                e[u] += xb * LD(r + n_out + L * u);                                      \
+            }                                                                            \
+        }                                                                                \
+        for (int u = 0; u < NV; u++) ST(h + i0 + L * u, TANH(a[u] + e[u]));             \
+    } while (0)
+
+INLINE void LAYER(T *restrict h, const T *restrict b, const T *restrict x,
+                  const T *restrict w, int n_in, int n_out) {
+    int i0 = 0;
+    for (; i0 + 4 * L <= n_out; i0 += 4 * L) TILE(4);
+    switch ((n_out - i0) / L) {
+    case 3: TILE(3); break;
+    case 2: TILE(2); break;
+    case 1: TILE(1); break;
+    default: break;
+    }
+}
+#undef TILE
+
+/* out[j] = sum_i w[j, i] g[i] (the transposed product, on the forward pass's rows while
+ * they are in L1), L rows at a time, reduced into one vector. */
+INLINE void BACK(T *restrict out, const T *restrict g, const T *restrict w, int n_rows,
+                 int n_in) {
+    for (int j = 0; j < n_rows; j += L) {
+        V a[L];
+        for (int r = 0; r < L; r++) a[r] = BC(0);
+        for (int i = 0; i < n_in; i += L) {
+            const V gi = LD(g + i);
+            for (int r = 0; r < L; r++) a[r] += LD(w + (long)(j + r) * n_in + i) * gi;
+        }
+        ST(out + j, REDUCE(a));
+    }
+}
+
+/* See _native.c: Gamma (K,) and, with grad, dGamma/dq (K, J) into zeroed out; 0 when q is
+ * not finite (nothing evaluated). */
+EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict p,
+                                          const int64_t *restrict ints, T *restrict gamma,
+                                          T *restrict out, int grad) {
+    const int K = (int)ints[0], W = (int)ints[1], n1 = (int)ints[2], n2 = (int)ints[3],
+              n3 = (int)ints[4], J = (int)ints[5];
+    const int64_t *n_used = ints + 6, *used = ints + 6 + K;
+    for (int t = 0; t < J; t++)
+        if (!isfinite(q[t])) return 0;
+    if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
+    const T *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + K * n1,
+            *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + K * n2, *b3 = w3 + (long)K * n2 * n3,
+            *wo = b3 + K * n3, *bo = wo + K * n3;
+    T x[MAX_WIDTH] ALIGN, h1[MAX_WIDTH] ALIGN, h2[MAX_WIDTH] ALIGN, h3[MAX_WIDTH] ALIGN,
+      g1[MAX_WIDTH] ALIGN, g2[MAX_WIDTH] ALIGN, g3[MAX_WIDTH] ALIGN;
+    for (int k = 0; k < K; k++) {
+        const T *w1k = w1 + (long)k * W * n1, *w2k = w2 + (long)k * n1 * n2,
+                *w3k = w3 + (long)k * n2 * n3, *wok = wo + k * n3;
+        for (int t = 0; t < W; t++) x[t] = q[used[k * W + t]];
+        LAYER(h1, b1 + k * n1, x, w1k, W, n1);
+        LAYER(h2, b2 + k * n2, h1, w2k, n1, n2);
+        LAYER(h3, b3 + k * n3, h2, w3k, n2, n3);
+        T acc = bo[k];
+        for (int i = 0; i < n3; i++) acc += wok[i] * h3[i];
+        gamma[k] = acc;
+        if (!grad) continue;
+        for (int i = 0; i < n3; i++) g3[i] = wok[i] * ((T)1.0 - h3[i] * h3[i]);
+        BACK(g2, g3, w3k, n2, n3);
+        for (int i = 0; i < n2; i++) g2[i] *= (T)1.0 - h2[i] * h2[i];
+        BACK(g1, g2, w2k, n1, n2);
+        for (int i = 0; i < n1; i++) g1[i] *= (T)1.0 - h1[i] * h1[i];
+        BACK(x, g1, w1k, W, n1);
+        for (int t = 0; t < n_used[k]; t++) out[(long)k * J + used[k * W + t]] = x[t];
+    }
+    return 1;
+}
+
+#undef LD
+#undef ST
+#undef V
+#undef VI
+#undef BC
+#undef TANH
+#undef LAYER
+#undef BACK

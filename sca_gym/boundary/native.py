@@ -1,0 +1,49 @@
+"""The native single-posture Gamma kernel (``_native.c``) as functions numba code can call.
+
+The C source is compiled when the package is installed (an optional setuptools extension:
+a machine without a C compiler still installs, and Gamma falls back to the numba kernel).
+The library is loaded once into the process's symbol table and called by name, not by
+address, so numba functions that call it can still be cached on disk.
+
+Arguments are passed as addresses (``arr.ctypes.data``), an ABI match for the C pointers
+on every 64-bit platform numba supports.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+_FUNCTIONS: tuple | None = None
+_LOADED = False
+
+#: set to "0" to use the numba kernel even where the native one is built
+ENV_SWITCH = "SCA_GYM_NATIVE"
+
+
+def library_path() -> str | None:
+    """The built shared library, or None where it was not built."""
+    spec = importlib.util.find_spec("sca_gym.boundary._native")
+    return spec.origin if spec is not None and spec.origin else None
+
+
+def functions() -> tuple | None:
+    """``(gamma_f32, gamma_f64)`` as numba external functions, or None where the library
+    is missing or switched off with ``SCA_GYM_NATIVE=0``."""
+    global _FUNCTIONS, _LOADED
+    if os.environ.get(ENV_SWITCH, "1") == "0":
+        return None
+    if not _LOADED:
+        _LOADED = True
+        path = library_path()
+        if path is None:
+            return None
+        import llvmlite.binding as llvm
+        from numba import types
+
+        llvm.load_library_permanently(path)
+        a = types.uintp  # an address
+        sig = types.int32(a, a, a, a, a, types.int32)
+        _FUNCTIONS = (types.ExternalFunction("sca_gym_gamma_f32", sig),
+                      types.ExternalFunction("sca_gym_gamma_f64", sig))
+    return _FUNCTIONS
