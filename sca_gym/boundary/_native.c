@@ -46,6 +46,7 @@
 #define IT int32_t
 #define L 8
 #define SUF f32
+#define RATIONAL_TANH
 #define HADD(x, y) (SHUF2(x, y, 0, 2, 8, 10, 4, 6, 12, 14) + SHUF2(x, y, 1, 3, 9, 11, 5, 7, 13, 15))
 #define REDUCE(a)                                                                          \
     ({                                                                                     \
@@ -60,6 +61,7 @@
 #undef SUF
 #undef HADD
 #undef REDUCE
+#undef RATIONAL_TANH
 
 /* double: 4 lanes, the same scheme in two rounds. */
 #define T double

@@ -18,9 +18,33 @@ typedef IT VI __attribute__((vector_size(32)));
 
 INLINE V BC(T s) { V z = {0}; return z + s; }
 
+#ifdef RATIONAL_TANH
+/* tanh(v) = v P(v^2) / Q(v^2), P and Q of degree 4, fitted here (Lawson-weighted least
+ * squares on [0, 9]) for float32: within 4e-7 of tanh, half the operations of the Pade
+ * scheme below. Clamped to +-9, where tanh is 1 in float32, and to +-1 after. */
+INLINE V TANH(V v) {
+    const V lo = BC((T)-9.0), hi = BC((T)9.0), one = BC((T)1.0), neg = BC((T)-1.0);
+    VI m = v < lo;
+    v = (V)(((VI)lo & m) | ((VI)v & ~m));
+    m = v > hi;
+    v = (V)(((VI)hi & m) | ((VI)v & ~m));
+    V u = v * v;
+    V p = (T)9.9999990678561620e-01 + u * ((T)1.3373191747272678e-01 + u * (
+          (T)3.4865722997235588e-03 + u * ((T)2.0471586420453120e-05
+                                           + u * (T)1.3183759038088421e-08)));
+    V q = (T)1.0 + u * ((T)4.6706488742092150e-01 + u * ((T)2.5841949088485690e-02 + u * (
+          (T)3.2713657596401990e-04 + u * (T)7.7024980328179430e-07)));
+    V t = v * p / q;
+    m = t > one;
+    t = (V)(((VI)one & m) | ((VI)t & ~m));
+    m = t < neg;
+    return (V)(((VI)neg & m) | ((VI)t & ~m));
+}
+#else
 /* tanh(v): a [7/6] Pade approximant at y = v/16, then four doublings
  * tanh(2y) = 2t / (1 + t^2) carried as one fraction P/Q (one division); the factor c
- * keeps P and Q near 1. The same formula as the numba kernel (compiled.py). */
+ * keeps P and Q near 1. The numba kernel's formula (compiled.py): within 5e-16 in
+ * double, as the float64 gradient checks against finite differences need. */
 INLINE V TANH(V v) {
     const V lo = BC((T)-19.0), hi = BC((T)19.0);
     VI m = v < lo;
@@ -38,6 +62,7 @@ INLINE V TANH(V v) {
     }
     return p / q;
 }
+#endif
 
 /* h[i0 : i0 + L NV] = tanh(b + sum_j x[j] w[j, :]) with w input-major (n_in, n_out):
  * NV accumulators per row parity stay in registers over all rows. */

@@ -19,9 +19,10 @@ division, no libm call, so it vectorises; within 5e-16 of ``np.tanh`` in float64
 float32 literals (all exact in float32) so that a float32 kernel stays in float32.
 
 The same algorithm on the same packing is also written in C (``_native.c``), with each
-layer's accumulators held in vector registers; where it is built, ``single`` is that
-kernel (about 1.5x faster) and the numba loops above remain as ``single_numba``, the
-fallback and the reference the tests compare it with.
+layer's accumulators held in vector registers and, in float32, a cheaper rational tanh
+(within 4e-7); where it is built, ``single`` is that kernel (about 1.5-2x faster) and the
+numba loops above remain as ``single_numba``, the fallback and the reference the tests
+compare it with.
 """
 
 from __future__ import annotations
