@@ -76,9 +76,10 @@ def test_rows_implied_by_the_bounds_are_redundant():
 
 
 def test_daqp_lazy_rows_give_the_optimum_with_every_row():
-    """DAQP starts from the rows active at its last solve and adds violated ones: on a
-    sequence of QPs whose binding rows change, the same optimum as DAQP given every row,
-    every row satisfied, and the working set right (one round) on most calls."""
+    """DAQP starts from the rows (and bounds) active at its last solve and adds violated
+    ones: on a sequence of QPs whose binding rows and bounds change, the same optimum as
+    DAQP given every row cold, every row satisfied, and the working set right (one round)
+    on most calls."""
     import daqp
 
     rng = np.random.default_rng(7)
@@ -88,17 +89,42 @@ def test_daqp_lazy_rows_give_the_optimum_with_every_row():
     rounds = []
     for k in range(25):
         gk = g + 0.3 * np.sin(k) * rng.normal(size=35)
-        res = solver.solve(H, gk, A, b, C, d, lo, hi)
+        scale = 1.0 + 0.5 * np.cos(k)  # the box moves, as the IK's step box does
+        lo_k, hi_k = lo * scale, hi * scale
+        res = solver.solve(H, gk, A, b, C, d, lo_k, hi_k)
         rounds.append(solver.rounds)
         n = 35
-        full = daqp.solve(H, gk, np.vstack([A, C]), np.concatenate([hi, b, d]),
-                          np.concatenate([lo, b, np.full(10, -1e30)]),
+        full = daqp.solve(H, gk, np.vstack([A, C]), np.concatenate([hi_k, b, d]),
+                          np.concatenate([lo_k, b, np.full(10, -1e30)]),
                           np.concatenate([np.zeros(n), np.full(14, 5), np.zeros(10)]
                                          ).astype(np.int32))
         assert res.ok and full[2] == 1
         np.testing.assert_allclose(res.x, full[0], atol=1e-8)
         assert np.all(C @ res.x <= d + 1e-8)
     assert max(rounds) > 1 and rounds.count(1) > len(rounds) // 2
+
+
+def test_daqp_warm_start_from_active_bounds_keeps_the_optimum():
+    """A tight box that moves between solves: bounds active at one optimum start the
+    next solve as active (DAQP's warm start); each optimum is the cold solve's."""
+    import daqp
+
+    rng = np.random.default_rng(3)
+    H, g, A, b, C, d, lo, hi = _random_qp(rng)
+    solver = make_solver("daqp")
+    warm_bounds = 0
+    for k in range(12):
+        warm_bounds += int(np.count_nonzero(solver._bounds))
+        scale = 0.1 * (1.0 + 0.5 * np.cos(k))
+        res = solver.solve(H, g, A, b, C, np.abs(d), lo * scale, hi * scale)
+        full = daqp.solve(H, g, np.vstack([A, C]), np.concatenate([hi * scale, b, np.abs(d)]),
+                          np.concatenate([lo * scale, b, np.full(10, -1e30)]),
+                          np.concatenate([np.zeros(35), np.full(14, 5), np.zeros(10)]
+                                         ).astype(np.int32))
+        assert res.ok == (full[2] == 1)
+        if res.ok:
+            np.testing.assert_allclose(res.x, full[0], atol=1e-8)
+    assert warm_bounds > 0
 
 
 def test_osqp_workspace_is_updated_not_rebuilt():
