@@ -138,6 +138,22 @@ def test_native_kernel_matches_the_numba_kernel(networks, robot):
         bad = q[0].astype(dtype)
         bad[28] = np.inf
         assert not k["single_native"](bad, params, ints, True)[2]
+        # the Python entry point: the same kernel, its own checks
+        from sca_gym.boundary.native import entry
+
+        gamma = entry()
+        x = q[2].astype(dtype)
+        g, d = gamma(x, params, ints, True)
+        g_ref, d_ref, _ = k["single_native"](x, params, ints, True)
+        np.testing.assert_array_equal(g, g_ref)
+        np.testing.assert_array_equal(d, d_ref)
+        assert gamma(x, params, ints, False)[1] is None
+        with pytest.raises(ValueError, match="NaN"):
+            gamma(bad, params, ints, True)
+        with pytest.raises(TypeError, match="same dtype"):
+            gamma(x.astype(np.float16), params, ints, True)
+        with pytest.raises(ValueError, match="shape"):
+            gamma(x[:20].copy(), params, ints, True)
 
 
 def test_mirrored_submodels_use_the_partners_network(networks, robot):

@@ -3,8 +3,9 @@
 On the same uniform random whole-body postures, in one process, it times
 
 * learned Gamma (+ gradient) of all ten submodels: numpy and numba (float64 and
-  float32) single postures; numpy (both dtypes) and torch batches on CPU, and torch on
-  CUDA when present;
+  float32) single postures (backend "numba" runs the native C kernel where it is built;
+  then the numba-loop kernel, its fallback, is timed beside it); numpy (both dtypes)
+  and torch batches on CPU, and torch on CUDA when present;
 * :class:`MeshChecker` exact (every pair's mesh distance) and cascade (exact labels);
 * PyBullet ``getClosestPoints`` over the same link pairs (:class:`BulletChecker`);
 
@@ -21,6 +22,7 @@ import time
 import numpy as np
 
 from ..boundary import Boundary
+from ..boundary.compiled import kernels as gamma_kernels
 from ..bullet_checker import BulletChecker
 from ..io import save_figure, write_json
 from ..mesh_checker import MeshChecker
@@ -108,10 +110,16 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     numba = Boundary.load(models, margin, robot, backend="numba")
     numba32 = Boundary.load(models, margin, robot, backend="numba", dtype=np.float32)
     q32 = q.astype(np.float32)
-    singles = _repeat_single({
+    single_fns = {
         "learned numpy single (Gamma+grad)": (boundary.gamma_and_grad, q),
         "learned numba single (Gamma+grad)": (numba.gamma_and_grad, q),
-        "learned numba single float32 (Gamma+grad)": (numba32.gamma_and_grad, q32)})
+        "learned numba single float32 (Gamma+grad)": (numba32.gamma_and_grad, q32)}
+    compiled = gamma_kernels()
+    if "single_native" in compiled:  # backend "numba" runs the C kernel; its fallback too
+        loops, (params, ints) = compiled["single_numba"], numba32.packed
+        single_fns["learned numba single float32, numba-loop kernel"] = (
+            lambda x: loops(x, params, ints, True), q32)
+    singles = _repeat_single(single_fns)
     for name, t in singles.items():
         rows[name] = {"per_posture_s": float(np.median(t)), **score}
     # The same float32 call back to back, as in an inner loop that does little else

@@ -17,10 +17,13 @@
  * Numba code calls it through its symbol (sca_gym.boundary.native), which keeps the
  * callers' numba caches valid.
  *
- * Built by setuptools as an (empty) extension module so that it is compiled and
- * installed with the package; it is loaded as a plain shared library. */
+ * Built by setuptools as an extension module, so that it is compiled and installed with
+ * the package: Python callers use its gamma() (below), numba code the C symbols. */
 
+#define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
 #include <math.h>
 #include <stdint.h>
 
@@ -76,9 +79,83 @@
     })
 #include "_native_kernel.h"
 
+/* The Python entry point, for callers outside numba: a numba dispatch and its boxing
+ * cost ~2 us a call, this ~0.5 us.
+ *   gamma(q, params, ints, grad) -> (gamma (K,), dGamma/dq (K, J) or None)
+ * q (J,) of the params' dtype (float32 or float64); raises ValueError when q is not
+ * finite. */
+static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    (void)self;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "gamma(q, params, ints, grad) takes 4 arguments");
+        return NULL;
+    }
+    for (int i = 0; i < 3; i++)
+        if (!PyArray_Check(args[i]) || !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i])) {
+            PyErr_SetString(PyExc_TypeError, "q, params and ints must be contiguous arrays");
+            return NULL;
+        }
+    PyArrayObject *q = (PyArrayObject *)args[0], *p = (PyArrayObject *)args[1],
+                  *ints = (PyArrayObject *)args[2];
+    const int type = PyArray_TYPE(p);
+    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(q) != type ||
+        PyArray_TYPE(ints) != NPY_INT64 || PyArray_SIZE(ints) < 6) {
+        PyErr_SetString(PyExc_TypeError,
+                        "params float32 or float64, q of the same dtype, ints int64");
+        return NULL;
+    }
+    const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
+    const int grad = PyObject_IsTrue(args[3]);
+    if (grad < 0) return NULL;
+    if (PyArray_NDIM(q) != 1 || PyArray_DIM(q, 0) != iv[5]) {
+        PyErr_Format(PyExc_ValueError, "q must have shape (%lld,)", (long long)iv[5]);
+        return NULL;
+    }
+    npy_intp gshape[1] = {(npy_intp)iv[0]}, oshape[2] = {(npy_intp)iv[0], (npy_intp)iv[5]};
+    PyArrayObject *g = (PyArrayObject *)PyArray_SimpleNew(1, gshape, type);
+    PyArrayObject *o = grad ? (PyArrayObject *)PyArray_ZEROS(2, oshape, type, 0) : NULL;
+    if (g == NULL || (grad && o == NULL)) {
+        Py_XDECREF(g);
+        Py_XDECREF(o);
+        return NULL;
+    }
+    int status;
+    Py_BEGIN_ALLOW_THREADS
+    if (type == NPY_FLOAT32)
+        status = sca_gym_gamma_f32(PyArray_DATA(q), PyArray_DATA(p), iv, PyArray_DATA(g),
+                                   grad ? PyArray_DATA(o) : NULL, grad);
+    else
+        status = sca_gym_gamma_f64(PyArray_DATA(q), PyArray_DATA(p), iv, PyArray_DATA(g),
+                                   grad ? PyArray_DATA(o) : NULL, grad);
+    Py_END_ALLOW_THREADS
+    if (status != 1) {
+        Py_DECREF(g);
+        Py_XDECREF(o);
+        PyErr_SetString(PyExc_ValueError, status == 0 ? "q contains NaN or inf"
+                                                      : "a layer is wider than MAX_WIDTH");
+        return NULL;
+    }
+    if (!grad) {
+        o = (PyArrayObject *)Py_None;
+        Py_INCREF(Py_None);
+    }
+    PyObject *out = PyTuple_Pack(2, (PyObject *)g, (PyObject *)o);
+    Py_DECREF(g);
+    Py_DECREF(o);
+    return out;
+}
+
+static PyMethodDef methods[] = {
+    {"gamma", (PyCFunction)(void (*)(void))py_gamma, METH_FASTCALL,
+     "gamma(q, params, ints, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)"},
+    {NULL, NULL, 0, NULL}};
+
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_native",
-    "The native Gamma kernel, loaded as a shared library by sca_gym.boundary.native.", -1,
-    NULL};
+    "The native Gamma kernel (also loaded as a shared library by sca_gym.boundary.native).",
+    -1, methods};
 
-PyMODINIT_FUNC PyInit__native(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__native(void) {
+    import_array();
+    return PyModule_Create(&module);
+}

@@ -196,6 +196,7 @@ class NumbaKernel:
 
     def __init__(self, weights: FusedWeights) -> None:
         from .compiled import MAX_WIDTH, kernels, pack
+        from .native import entry as native_entry
 
         self.fw = weights
         self.params, self.ints = pack(weights)
@@ -203,8 +204,13 @@ class NumbaKernel:
             raise ValueError(f"backend 'numba' takes layers of at most {MAX_WIDTH} neurons "
                              f"and joints, got {self.ints[1:5].tolist()}: use backend='numpy'")
         self._single = kernels()["single"]
+        # Python callers go straight to the native kernel's entry point where it is
+        # built (a numba dispatch costs more than the kernel's own arithmetic).
+        self._entry = native_entry() if "single_native" in kernels() else None
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        if self._entry is not None and q.flags.c_contiguous:
+            return self._entry(q, self.params, self.ints, grad)  # ValueError on NaN/inf
         gamma, out, finite = self._single(q, self.params, self.ints, grad)
         if not finite:
             raise ValueError("q contains NaN or inf")

@@ -1,4 +1,5 @@
-"""The native single-posture Gamma kernel (``_native.c``) as functions numba code can call.
+"""The native single-posture Gamma kernel (``_native.c``): its Python entry point, and the
+same kernel as functions numba code can call.
 
 The C source is compiled when the package is installed (an optional setuptools extension:
 a machine without a C compiler still installs, and Gamma falls back to the numba kernel).
@@ -25,6 +26,16 @@ def library_path() -> str | None:
     """The built shared library, or None where it was not built."""
     spec = importlib.util.find_spec("sca_gym.boundary._native")
     return spec.origin if spec is not None and spec.origin else None
+
+
+def entry():
+    """The kernel's Python entry point ``gamma(q, params, ints, grad) -> (Gamma, dGamma/dq
+    or None)`` (raises ValueError when q is not finite), or None where it is not built."""
+    if os.environ.get(ENV_SWITCH, "1") == "0" or library_path() is None:
+        return None
+    from . import _native
+
+    return _native.gamma
 
 
 def functions() -> tuple | None:
