@@ -49,9 +49,10 @@ class Boundary:
     Args:
         networks: per submodel number, its network (mirrored ones may be missing).
         robot: the robot whose joint order and limits define the inputs.
-        backend: "numpy" (default), "numba" (compiled single-posture path; batches use
-            numpy, fastest in float32) or "torch" (batches on ``device``; single
-            postures use numpy).
+        backend: "numpy" (default), "numba" (compiled single-posture path: the native C
+            kernel where the package built it, else numba loops; batches use numpy;
+            fastest in float32) or "torch" (batches on ``device``; single postures use
+            numpy).
         device: torch device for the torch backend ("cpu" or "cuda").
         dtype: np.float64 (default) or np.float32.
         cards: model cards, kept for reference.
