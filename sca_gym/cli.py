@@ -162,13 +162,16 @@ def cmd_plot_slice(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     from .learning import TrainConfig
-    from .learning.report import run_report
+    from .learning.report import merge_reports, run_report
 
-    run_report(args.data_root, args.out, methods=tuple(args.methods),
-               repetitions=args.repetitions, test_size=args.test_size,
-               kernel_size=args.kernel_size,
-               submodels=tuple(args.submodels) if args.submodels else None,
-               margin=args.margin, config=TrainConfig(max_epochs=args.max_epochs))
+    if args.merge:
+        merge_reports(args.merge, args.out)
+    else:
+        run_report(args.data_root, args.out, methods=tuple(args.methods),
+                   repetitions=args.repetitions, test_size=args.test_size,
+                   kernel_size=args.kernel_size,
+                   submodels=tuple(args.submodels) if args.submodels else None,
+                   margin=args.margin, config=TrainConfig(max_epochs=args.max_epochs))
     print(open(os.path.join(args.out, "tables.md")).read())
     print(f"wrote {args.out}/report.json and {args.out}/tables.md")
     return 0
@@ -435,6 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--submodels", type=int, nargs="+")
     p.add_argument("--margin", type=float)
     p.add_argument("--max-epochs", type=int, default=400)
+    p.add_argument("--merge", nargs="+", metavar="REPORT_JSON",
+                   help="instead of running: merge these report.json files (same settings, "
+                        "e.g. one run per method or per core) into --out, with the tables")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("models", help="the shipped models and their held-out metrics")

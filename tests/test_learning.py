@@ -172,6 +172,25 @@ def test_report_runs_the_protocol_and_writes_tables(tmp_path):
     assert resumed[1]["accuracy"] == runs[1]["accuracy"]  # same seed, same split
     assert main(args[:-1] + ["6"]) == 2  # other settings are refused, not mixed in
 
+    # Runs split by method (one per core) merge into one report with every table.
+    report = json.load(open(f"{out}/report.json"))
+    parts = []
+    for method, drop in (("nn", "svm"), ("svm", "nn")):
+        entry = {kk: v for kk, v in report["submodels"]["9"].items() if kk != drop}
+        part = {**report, "submodels": {"9": entry}}
+        parts.append(str(tmp_path / f"{method}.json"))
+        json.dump(part, open(parts[-1], "w"))
+    merged_dir = str(tmp_path / "merged")
+    assert main(["report", "--merge", *parts, "--out", merged_dir]) == 0
+    merged = json.load(open(f"{merged_dir}/report.json"))
+    assert merged["submodels"]["9"]["svm"] == report["submodels"]["9"]["svm"]
+    assert merged["submodels"]["9"]["nn"] == report["submodels"]["9"]["nn"]
+    tables = open(f"{merged_dir}/tables.md").read()
+    assert "Table VI" in tables and "Table IV" in tables and "Table II" in tables
+    other = {**json.load(open(parts[0])), "test_size": 99}
+    json.dump(other, open(parts[0], "w"))
+    assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2  # not comparable
+
 
 def test_centring_is_folded_exactly_into_the_first_layer(data):
     """Training uses u = 2x - 1; the saved network must give the same predictions on x

@@ -129,6 +129,42 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
     return results
 
 
+def merge_reports(paths: list[str], out_dir: str) -> dict:
+    """One report from several ``report.json`` files run with the same settings (the
+    protocol split over cores or sessions: one run per method or per submodel range);
+    write ``report.json`` and ``tables.md`` (with every method found) to ``out_dir``.
+
+    Raises ValueError on differing settings, or on a submodel and method present in two
+    files with different runs."""
+    merged: dict | None = None
+    for path in paths:
+        results = read_json(path, "")
+        if results is None:
+            raise ValueError(f"{path}: no such report")
+        settings = {k: v for k, v in results.items() if k != "submodels"}
+        if merged is None:
+            merged = {**settings, "submodels": {}}
+        elif settings != {k: v for k, v in merged.items() if k != "submodels"}:
+            diff = sorted(k for k in settings if merged.get(k) != settings[k])
+            raise ValueError(f"{path} was run with other settings than {paths[0]} "
+                             f"({', '.join(diff)} differ): its results are not comparable")
+        for k, entry in results["submodels"].items():
+            into = merged["submodels"].setdefault(k, {})
+            for key, value in entry.items():
+                if key in into and into[key] != value and key in METHODS:
+                    raise ValueError(f"submodel {k}, {key}: {path} has other runs than an "
+                                     f"earlier file; merge one run of each")
+                into.setdefault(key, value)
+    if merged is None:
+        raise ValueError("no reports to merge")
+    merged["submodels"] = dict(sorted(merged["submodels"].items(), key=lambda kv: int(kv[0])))
+    methods = tuple(m for m in METHODS if any(m in e for e in merged["submodels"].values()))
+    os.makedirs(out_dir, exist_ok=True)
+    write_json(merged, os.path.join(out_dir, "report.json"))
+    write_text(tables_markdown(merged, methods), os.path.join(out_dir, "tables.md"))
+    return merged
+
+
 def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
     """Tables IV-VI (per method) and II (summary), ours beside the paper's."""
     lines = []
