@@ -159,12 +159,12 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
         r["speedup_vs_exact"] = base / r["per_posture_s"]
     print(f"{postures} uniform whole-body postures (seed {seed}); batches of {batch}; "
           f"collided = distance < {threshold} m; {platform.processor() or platform.machine()}")
-    print(f"{'checker':<44}{'per posture':>13}{'vs exact':>10}{'label acc':>11}"
+    print(f"{'checker':<50}{'per posture':>13}{'vs exact':>10}{'label acc':>11}"
           f"{'false free':>12}{'batch /s':>12}{'+grad /s':>12}")
     for name, r in rows.items():
         t = r["per_posture_s"]
         shown = f"{t * 1e6:.2f} us" if t < 1e-3 else f"{t * 1e3:.2f} ms"
-        print(f"{name:<44}{shown:>13}{r['speedup_vs_exact']:>9.0f}x"
+        print(f"{name:<50}{shown:>13}{r['speedup_vs_exact']:>9.0f}x"
               f"{r['label_accuracy']:>11.4f}{r['false_free_rate']:>12.4f}"
               f"{r.get('postures_per_s', float('nan')):>12.3g}"
               f"{r.get('postures_per_s_with_grad', float('nan')):>12.3g}")
