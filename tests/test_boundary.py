@@ -156,6 +156,29 @@ def test_native_kernel_matches_the_numba_kernel(networks, robot):
             gamma(x[:20].copy(), params, ints, True)
 
 
+def test_without_the_native_kernel_the_numba_loops_serve(robot):
+    """SCA_GYM_NATIVE=0 (or a machine without a C compiler at install): backend "numba"
+    falls back to the numba loops, with the same results."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json, numpy as np; from sca_gym import Boundary, ICub;"
+            "from sca_gym.boundary.compiled import kernels; r = ICub();"
+            "b = Boundary.load(robot=r, backend='numba', dtype=np.float32);"
+            "g, d = b.gamma_and_grad(r.sample(1, 0)[0].astype(np.float32));"
+            "print(json.dumps([sorted(kernels()), g.tolist()]))")
+    env = {**os.environ, "SCA_GYM_NATIVE": "0"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout
+    names, g = json.loads(out.strip().splitlines()[-1])
+    assert names == ["single", "single_numba"]
+    q = robot.sample(1, 0)[0].astype(np.float32)
+    ref, _ = Boundary.load(robot=robot, backend="numba", dtype=np.float32).gamma_and_grad(q)
+    np.testing.assert_allclose(g, ref, rtol=1e-5, atol=1e-5)
+
+
 def test_mirrored_submodels_use_the_partners_network(networks, robot):
     learned = {k: n for k, n in networks.items() if submodel(k).learned}
     assert sorted(learned) == [1, 2, 3, 4, 8, 9]
