@@ -16,6 +16,9 @@ typedef IT VI __attribute__((vector_size(32)));
 #define LD(p) (*(const V *)(p))
 #define ST(p, x) (*(V *)(p) = (x))
 
+/* Broadcast. Kept as {0} + s, which GCC compiles to an add and a broadcast: written as
+ * s - {0} or lane by lane, GCC emitted 32-byte loads and shuffles instead, and the
+ * kernel ran 3x slower. */
 INLINE V BC(T s) { V z = {0}; return z + s; }
 
 #ifdef RATIONAL_TANH
