@@ -91,6 +91,8 @@ def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
     for i in range(3):  # the float32 kernel stays in float32 (padding and tanh included)
         g, d = numba32.gamma_and_grad(q[i].astype(np.float32))
         assert g.dtype == d.dtype == np.float32
+        g64, _ = numba32.gamma_and_grad(q[i])  # float64 input: cast to the kernel's dtype
+        np.testing.assert_array_equal(g64, g)
         np.testing.assert_allclose(g, ref_g[i], rtol=1e-4, atol=1e-4)
         np.testing.assert_allclose(d, ref_d[i], rtol=1e-4, atol=1e-3)
     bad = q[0].copy()
@@ -150,8 +152,12 @@ def test_native_kernel_matches_the_numba_kernel(networks, robot):
         assert gamma(x, params, ints, False)[1] is None
         with pytest.raises(ValueError, match="NaN"):
             gamma(bad, params, ints, True)
-        with pytest.raises(TypeError, match="same dtype"):
-            gamma(x.astype(np.float16), params, ints, True)
+        # q is converted to the kernel's dtype; the weights are not
+        np.testing.assert_allclose(gamma(x.astype(np.float16), params, ints, True)[0],
+                                   gamma(x.astype(np.float16).astype(dtype), params, ints,
+                                         True)[0])
+        with pytest.raises(TypeError, match="float32 or float64"):
+            gamma(x, params.astype(np.float16), ints, True)
         with pytest.raises(ValueError, match="shape"):
             gamma(x[:20].copy(), params, ints, True)
 

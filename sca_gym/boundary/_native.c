@@ -82,39 +82,44 @@
 /* The Python entry point, for callers outside numba: a numba dispatch and its boxing
  * cost ~2 us a call, this ~0.5 us.
  *   gamma(q, params, ints, grad) -> (gamma (K,), dGamma/dq (K, J) or None)
- * q (J,) of the params' dtype (float32 or float64); raises ValueError when q is not
- * finite. */
+ * q (J,), converted to the params' dtype (float32 or float64) and made contiguous
+ * where it is not already; raises ValueError when q is not finite or not (J,). */
 static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     (void)self;
     if (nargs != 4) {
         PyErr_SetString(PyExc_TypeError, "gamma(q, params, ints, grad) takes 4 arguments");
         return NULL;
     }
-    for (int i = 0; i < 3; i++)
+    for (int i = 1; i < 3; i++)
         if (!PyArray_Check(args[i]) || !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i])) {
-            PyErr_SetString(PyExc_TypeError, "q, params and ints must be contiguous arrays");
+            PyErr_SetString(PyExc_TypeError, "params and ints must be contiguous arrays");
             return NULL;
         }
-    PyArrayObject *q = (PyArrayObject *)args[0], *p = (PyArrayObject *)args[1],
-                  *ints = (PyArrayObject *)args[2];
+    PyArrayObject *p = (PyArrayObject *)args[1], *ints = (PyArrayObject *)args[2];
     const int type = PyArray_TYPE(p);
-    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(q) != type ||
-        PyArray_TYPE(ints) != NPY_INT64 || PyArray_SIZE(ints) < 6) {
-        PyErr_SetString(PyExc_TypeError,
-                        "params float32 or float64, q of the same dtype, ints int64");
+    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(ints) != NPY_INT64 ||
+        PyArray_SIZE(ints) < 6) {
+        PyErr_SetString(PyExc_TypeError, "params must be float32 or float64, ints int64");
         return NULL;
     }
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
     const int grad = PyObject_IsTrue(args[3]);
     if (grad < 0) return NULL;
+    /* q as a contiguous array of the params' dtype: the same object when it is one */
+    PyArrayObject *q = (PyArrayObject *)PyArray_FROM_OTF(
+        args[0], type, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    if (q == NULL) return NULL;
     if (PyArray_NDIM(q) != 1 || PyArray_DIM(q, 0) != iv[5]) {
-        PyErr_Format(PyExc_ValueError, "q must have shape (%lld,)", (long long)iv[5]);
+        Py_DECREF(q);
+        PyErr_Format(PyExc_ValueError, "q must have shape (%lld,) in radians",
+                     (long long)iv[5]);
         return NULL;
     }
     npy_intp gshape[1] = {(npy_intp)iv[0]}, oshape[2] = {(npy_intp)iv[0], (npy_intp)iv[5]};
     PyArrayObject *g = (PyArrayObject *)PyArray_SimpleNew(1, gshape, type);
     PyArrayObject *o = grad ? (PyArrayObject *)PyArray_ZEROS(2, oshape, type, 0) : NULL;
     if (g == NULL || (grad && o == NULL)) {
+        Py_DECREF(q);
         Py_XDECREF(g);
         Py_XDECREF(o);
         return NULL;
@@ -128,6 +133,7 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
         status = sca_gym_gamma_f64(PyArray_DATA(q), PyArray_DATA(p), iv, PyArray_DATA(g),
                                    grad ? PyArray_DATA(o) : NULL, grad);
     Py_END_ALLOW_THREADS
+    Py_DECREF(q);
     if (status != 1) {
         Py_DECREF(g);
         Py_XDECREF(o);

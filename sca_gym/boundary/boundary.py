@@ -96,6 +96,9 @@ class Boundary:
         self.notes: str | None = None
         self._numpy = NumpyKernel(self.weights)
         self._numba = NumbaKernel(self.weights) if backend == "numba" else None
+        self._entry = None if self._numba is None else self._numba.entry
+        if self._entry is not None:
+            self._params, self._ints = self._numba.params, self._numba.ints
         self._single = self._numba or self._numpy
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
 
@@ -165,6 +168,10 @@ class Boundary:
         return arr, arr.ndim == 1
 
     def _eval(self, q, grad: bool):
+        if self._entry is not None and type(q) is np.ndarray and q.ndim == 1:
+            # the native kernel's entry point: it converts q to its dtype and checks
+            # shape and finiteness itself (a call here costs ~1 us less than the checks)
+            return self._entry(q, self._params, self._ints, grad)
         if (self._numba is not None and type(q) is np.ndarray and q.dtype == self.dtype
                 and q.shape == (len(self.joint_names),)):
             return self._numba.single(q, grad)  # checks finiteness inside the kernel

@@ -206,11 +206,11 @@ class NumbaKernel:
         self._single = kernels()["single"]
         # Python callers go straight to the native kernel's entry point where it is
         # built (a numba dispatch costs more than the kernel's own arithmetic).
-        self._entry = native_entry() if "single_native" in kernels() else None
+        self.entry = native_entry() if "single_native" in kernels() else None
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        if self._entry is not None and q.flags.c_contiguous:
-            return self._entry(q, self.params, self.ints, grad)  # ValueError on NaN/inf
+        if self.entry is not None:  # ValueError on NaN/inf or a wrong shape
+            return self.entry(q, self.params, self.ints, grad)
         gamma, out, finite = self._single(q, self.params, self.ints, grad)
         if not finite:
             raise ValueError("q contains NaN or inf")
