@@ -158,6 +158,8 @@ def test_native_kernel_matches_the_numba_kernel(networks, robot):
                                          True)[0])
         with pytest.raises(TypeError, match="float32 or float64"):
             gamma(x, params.astype(np.float16), ints, True)
+        with pytest.raises(TypeError, match="packing"):  # an error, not a read past them
+            gamma(x, params[:-1].copy(), ints, True)
         with pytest.raises(ValueError, match="shape"):
             gamma(x[:20].copy(), params, ints, True)
 

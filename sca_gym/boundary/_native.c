@@ -79,6 +79,22 @@
     })
 #include "_native_kernel.h"
 
+/* Whether params and ints have the sizes compiled.pack gives them (ints: the six sizes,
+ * then K used-joint counts and K x W indices), so that a mismatched pair is an error,
+ * not a read past either array. Sets TypeError otherwise. */
+static int packing_matches(PyArrayObject *p, PyArrayObject *ints) {
+    const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
+    const int64_t K = iv[0], W = iv[1], n1 = iv[2], n2 = iv[3], n3 = iv[4];
+    const int64_t params = K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1);
+    if (K < 1 || W < 0 || n1 < 0 || n2 < 0 || n3 < 0 || PyArray_SIZE(ints) != 6 + K + K * W ||
+        PyArray_SIZE(p) != params) {
+        PyErr_SetString(PyExc_TypeError,
+                        "params and ints are not a packing of compiled.pack (sizes differ)");
+        return 0;
+    }
+    return 1;
+}
+
 /* The Python entry point, for callers outside numba: a numba dispatch and its boxing
  * cost ~2 us a call, this ~0.5 us.
  *   gamma(q, params, ints, grad) -> (gamma (K,), dGamma/dq (K, J) or None)
@@ -103,6 +119,7 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
         return NULL;
     }
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
+    if (!packing_matches(p, ints)) return NULL;
     const int grad = PyObject_IsTrue(args[3]);
     if (grad < 0) return NULL;
     /* q as a contiguous array of the params' dtype: the same object when it is one */
