@@ -66,12 +66,16 @@ def _resume(path: str, settings: dict) -> dict:
     results = read_json(path, "move it away to start the report afresh")
     if results is None:
         return {**settings, "submodels": {}}
-    old = {k: results.get(k) for k in settings}
-    if old != settings:
-        diff = sorted(k for k in settings if old[k] != settings[k])
+    diff = _differing(settings, results)
+    if diff:
         raise ValueError(f"{path} holds a report run with other settings ({', '.join(diff)}"
                          f" differ); pass another --out or delete it to start afresh")
     return results
+
+
+def _differing(settings: dict, results: dict) -> list[str]:
+    """The keys of ``settings`` whose values ``results`` does not share."""
+    return sorted(k for k in settings if results.get(k) != settings[k])
 
 
 def _summarise(reps: list[dict]) -> dict:
@@ -143,9 +147,10 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
             raise ValueError(f"{path}: no such report")
         settings = {k: v for k, v in results.items() if k != "submodels"}
         if merged is None:
+            first = settings
             merged = {**settings, "submodels": {}}
-        elif settings != {k: v for k, v in merged.items() if k != "submodels"}:
-            diff = sorted(k for k in settings if merged.get(k) != settings[k])
+        elif settings != first:
+            diff = _differing(settings, first)
             raise ValueError(f"{path} was run with other settings than {paths[0]} "
                              f"({', '.join(diff)} differ): its results are not comparable")
         for k, entry in results["submodels"].items():
