@@ -1,7 +1,8 @@
 """The native Gamma kernel, sca_gym/boundary/_native.c (everything else is in pyproject.toml).
 
 Optional: where it does not compile the package still installs and Gamma uses the numba
-kernel. Built with the numpy headers for its Python entry point.
+kernel. Built with the numpy headers for its Python entry point, and with pthreads for
+the worker thread of the IK's constraint rows (_native_rows.h).
 """
 
 import numpy
@@ -9,6 +10,9 @@ from setuptools import Extension, setup
 
 setup(ext_modules=[Extension(
     "sca_gym.boundary._native", ["sca_gym/boundary/_native.c"],
-    depends=["sca_gym/boundary/_native_kernel.h"], include_dirs=[numpy.get_include()],
-    extra_compile_args=["-O3", "-ffp-contract=fast", "-fno-math-errno", "-Wno-psabi"],
+    depends=["sca_gym/boundary/_native_kernel.h", "sca_gym/boundary/_native_rows.h"],
+    include_dirs=[numpy.get_include()],
+    extra_compile_args=["-O3", "-ffp-contract=fast", "-fno-math-errno", "-Wno-psabi",
+                        "-pthread"],
+    extra_link_args=["-pthread"],
     optional=True)])

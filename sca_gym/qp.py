@@ -168,15 +168,21 @@ def _kernels() -> dict:
 
 
 class QPSolver:
-    """Base class: ``solve(H, g, A_eq, b_eq, C, d, lower, upper)``; empty blocks may be
-    arrays with zero rows."""
+    """Base class: ``solve(H, g, A_eq, b_eq, C, d, lower, upper, context=None)``; empty
+    blocks may be arrays with zero rows. Solvers that warm-start do so from the last
+    solve, or, given a ``context`` key, from the last solve given the same key (the
+    IK's first iteration looks like the previous IK call's first iteration, not like
+    its last one)."""
 
     name = "base"
 
     def solve(self, H: np.ndarray, g: np.ndarray, A_eq: np.ndarray, b_eq: np.ndarray,
-              C: np.ndarray, d: np.ndarray, lower: np.ndarray, upper: np.ndarray
-              ) -> QPResult:  # pragma: no cover - interface
+              C: np.ndarray, d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              context: str | None = None) -> QPResult:  # pragma: no cover
         raise NotImplementedError
+
+
+_COLD = (np.zeros(0, dtype=bool), np.zeros(0), np.zeros(0, dtype=np.int32))  # no memory
 
 
 class DAQPSolver(QPSolver):
@@ -195,7 +201,12 @@ class DAQPSolver(QPSolver):
 
     DAQP also starts from the bounds and rows active at the previous optimum (its
     ``sense`` flags), a warm start that changes its path, not its optimum: in the IK it
-    halves DAQP's iterations (6.4 -> 3.5 without collision rows, 8.5 -> 3.8 with)."""
+    halves DAQP's iterations (6.4 -> 3.5 without collision rows, 8.5 -> 3.8 with).
+
+    "Previous" is the last solve, or the last solve with the same ``context`` key: an
+    IK's first iteration looks like the previous IK call's first iteration, not like
+    its last (in the pick-up benchmark, 39 of 40 first iterations needed a second
+    round when they followed the last one)."""
 
     name = "daqp"
 
@@ -208,19 +219,20 @@ class DAQPSolver(QPSolver):
         k = _kernels()
         self._arrays, self._first_round, self._check, self._bound_sense = (
             k["daqp_arrays"], k["first_round"], k["check"], k["bound_sense"])
-        self._working = np.zeros(0, dtype=bool)
-        self._last_x = np.zeros(0)
-        self._bounds = np.zeros(0, dtype=np.int32)  # the simple bounds active last time
+        # per context key (None: the last solve): the rows active at its optimum, its x,
+        # the simple bounds active
+        self._warm: dict[str | None, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.rounds = 0  #: DAQP solves in the last call (1 when the working set was right)
 
-    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
         n = len(g)
         A_eq = np.asarray(A_eq, dtype=float).reshape(-1, n)
         b_eq = np.asarray(b_eq, dtype=float)
         C = np.asarray(C, dtype=float).reshape(-1, n)
         d = np.asarray(d, dtype=float)
+        working, last_x, bounds = self._warm.get(context, self._warm.get(None, _COLD))
         candidate, use, A, bu, bl, sense = self._first_round(
-            A_eq, b_eq, C, d, lower, upper, self._working, self._last_x, self._bounds)
+            A_eq, b_eq, C, d, lower, upper, working, last_x, bounds)
         self.rounds = 0
         while True:
             self.rounds += 1
@@ -233,16 +245,15 @@ class DAQPSolver(QPSolver):
                                                     iter_limit=self.iter_limit)
             added, finite, active = self._check(C, d, x, candidate, use, self.tol)
             if flag != 1 or not finite:
-                self._working, self._last_x = np.zeros(0, dtype=bool), np.zeros(0)
-                self._bounds = np.zeros(0, dtype=np.int32)
+                self._warm.pop(context, None)
+                self._warm.pop(None, None)
                 return QPResult(None, False, f"daqp exitflag {flag}")
             if not added:
                 break
             A, bu, bl, sense = self._arrays(A_eq, b_eq, C, d, lower, upper, use,
                                             self._bound_sense(info["lam"], n), active)
-        # the rows and bounds active at this optimum: the next solve's warm start
-        self._working, self._last_x = active, x
-        self._bounds = self._bound_sense(info["lam"], n)
+        # the rows and bounds active at this optimum: the next warm start
+        self._warm[None] = self._warm[context] = (active, x, self._bound_sense(info["lam"], n))
         return QPResult(np.asarray(x), True, "solved")
 
 
@@ -263,7 +274,7 @@ class OSQPSolver(QPSolver):
     def _stack(self, A_eq, C, n):
         return np.vstack([A_eq, C, np.eye(n)])
 
-    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
         n = H.shape[0]
         A = self._stack(A_eq, C, n)
         lo = np.concatenate([b_eq, np.full(C.shape[0], -np.inf), lower])
@@ -318,7 +329,7 @@ class ProxsuiteSolver(QPSolver):
                       lo, hi)
         self._shape = shape
 
-    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper):
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
         n, m_eq, m_in = H.shape[0], A_eq.shape[0], C.shape[0]
         C_all = np.vstack([C, np.eye(n)])
         lo = np.concatenate([np.full(m_in, -1e20), lower])

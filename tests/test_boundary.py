@@ -164,6 +164,45 @@ def test_native_kernel_matches_the_numba_kernel(networks, robot):
             gamma(x[:20].copy(), params, ints, True)
 
 
+def test_native_rows_are_the_collision_rows(networks, robot):
+    """_native.Rows (the IK's learned rows, on a worker thread or in line) gives
+    collision_rows of the kernel's Gamma and gradient, for the posture asked even when
+    another one was started, and refuses bad input."""
+    import math
+
+    from sca_gym.boundary import native
+    from sca_gym.constraints import collision_rows
+
+    columns = np.concatenate([np.full(6, -1), np.arange(29)])
+    q = robot.sample(12, 9)
+    for dtype in (np.float32, np.float64):
+        b = Boundary(networks, robot, backend="numba", dtype=dtype)
+        for threaded in (True, False):
+            rows = native.rows(*b.packed, columns, 0.2, math.exp(-1.0), threaded)
+            if rows is None:
+                pytest.skip("the native kernel was not built (no C compiler at install)")
+            for i, x in enumerate(q):
+                rows.start(q[i - 1] if i % 3 == 0 else x)  # every third: another posture
+                C, d, g = rows.rows(x)
+                g_ref, grad = b.gamma_and_grad(x)
+                C_ref, d_ref = collision_rows(g_ref, grad, -1.0, 0.2, columns)
+                assert C.shape == (10, 35) and C.dtype == d.dtype == np.float64
+                np.testing.assert_array_equal(g, g_ref)
+                np.testing.assert_array_equal(C, C_ref)
+                np.testing.assert_array_equal(d, d_ref)
+            bad = q[0].copy()
+            bad[3] = np.nan
+            with pytest.raises(ValueError, match="NaN"):
+                rows.start(bad)
+                rows.rows(bad)
+            with pytest.raises(ValueError, match="shape"):
+                rows.rows(q[0][:28])
+        with pytest.raises(ValueError, match="columns"):
+            native.rows(*b.packed, np.array([0, 29]), 0.0, 0.5, False)
+        with pytest.raises(TypeError, match="packing"):
+            native.rows(b.packed[0][:-1].copy(), b.packed[1], columns, 0.0, 0.5, False)
+
+
 def test_without_the_native_kernel_the_numba_loops_serve(robot):
     """SCA_GYM_NATIVE=0 (or a machine without a C compiler at install): backend "numba"
     falls back to the numba loops, with the same results."""

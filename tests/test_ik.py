@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from sca_gym import Boundary
 from sca_gym.benchmarks.ik import CONTACT
 from sca_gym.ik import (
     HARD,
@@ -114,7 +115,7 @@ def test_daqp_warm_start_from_active_bounds_keeps_the_optimum():
     solver = make_solver("daqp")
     warm_bounds = 0
     for k in range(12):
-        warm_bounds += int(np.count_nonzero(solver._bounds))
+        warm_bounds += int(np.count_nonzero(solver._warm.get(None, (0, 0, []))[2]))
         scale = 0.1 * (1.0 + 0.5 * np.cos(k))
         res = solver.solve(H, g, A, b, C, np.abs(d), lo * scale, hi * scale)
         full = daqp.solve(H, g, np.vstack([A, C]), np.concatenate([hi * scale, b, np.abs(d)]),
@@ -125,6 +126,34 @@ def test_daqp_warm_start_from_active_bounds_keeps_the_optimum():
         if res.ok:
             np.testing.assert_allclose(res.x, full[0], atol=1e-8)
     assert warm_bounds > 0
+
+
+def test_daqp_warm_starts_per_context_and_keeps_the_optimum():
+    """Two interleaved families of QPs (an IK's first iterations and its later ones):
+    the context's memory starts each first-iteration QP with the right working set, and
+    every optimum is DAQP's cold solve of all rows."""
+    import daqp
+
+    rng = np.random.default_rng(11)
+    H, g, A, b, C, d, lo, hi = _random_qp(rng)
+    tight = np.abs(d) * 0.3
+    solver = make_solver("daqp")
+    first_rounds = []
+    for k in range(8):
+        g_first = g + 0.01 * np.sin(k)  # almost the same first problem every call
+        for context, gk, dk in (("first", g_first, tight), (None, -g, np.abs(d) + 5.0)):
+            res = solver.solve(H, gk, A, b, C, dk, lo, hi, context=context)
+            if context == "first":
+                first_rounds.append(solver.rounds)
+            full = daqp.solve(H, gk, np.vstack([A, C]), np.concatenate([hi, b, dk]),
+                              np.concatenate([lo, b, np.full(10, -1e30)]),
+                              np.concatenate([np.zeros(35), np.full(14, 5), np.zeros(10)]
+                                             ).astype(np.int32))
+            assert res.ok and full[2] == 1
+            np.testing.assert_allclose(res.x, full[0], atol=1e-8)
+    # the first solve had no memory; later ones start from the last "first" solve
+    # instead of the loose problem solved in between
+    assert first_rounds[0] > 1 and all(r == 1 for r in first_rounds[1:])
 
 
 def test_osqp_workspace_is_updated_not_rebuilt():
@@ -156,6 +185,42 @@ def test_learned_sca_avoids_the_collisions_of_no_sca(robot, checker, boundary, s
             assert r_learned.errors[f"{foot}_position"] < 1e-3
         assert np.all(r_learned.joints >= robot.lower) and np.all(r_learned.joints <= robot.upper)
         assert pickup.hand_error(r_learned.errors) < 0.25
+
+
+_FORKED = {}  # what a forked child inherits
+
+
+def _rows_in_child(q):
+    rows = _FORKED["rows"]
+    rows.start(q)  # the parent's worker thread is not in the child: it starts its own
+    return rows.threaded, rows.rows(q)
+
+
+def test_rows_on_a_worker_thread_give_the_same_ik(robot, standing):
+    """The learned rows computed on the worker thread while the IK linearises (the
+    default on two cores) are the rows computed in line: the same final posture, bit for
+    bit, in this process and in a forked child."""
+    import multiprocessing
+
+    from sca_gym.boundary import native
+
+    if native.entry() is None:
+        pytest.skip("the native kernel was not built (no C compiler at install)")
+    boundary = Boundary.load(robot=robot, backend="numba", dtype=np.float32)
+    threaded = LearnedCollision(boundary, threaded=True)
+    inline = LearnedCollision(boundary, threaded=False)
+    tasks = pickup.pickup_tasks(robot, standing, [0.12, -0.12, 0.05])
+    q_threaded = DifferentialIK(robot, threaded, solver="daqp").solve(standing, tasks).q
+    q_inline = DifferentialIK(robot, inline, solver="daqp").solve(standing, tasks).q
+    assert threaded._native.threaded and not inline._native.threaded
+    np.testing.assert_array_equal(q_threaded, q_inline)
+    _FORKED["rows"] = threaded._native
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        on_thread, (C, d, _) = pool.apply_async(_rows_in_child, (q_inline[7:],)).get(60)
+    C_ref, d_ref, _ = inline._native.rows(q_inline[7:])
+    assert on_thread
+    np.testing.assert_array_equal(C, C_ref)
+    np.testing.assert_array_equal(d, d_ref)
 
 
 def test_back_ends_give_the_same_ik_solution(robot, boundary, standing):

@@ -18,7 +18,8 @@
  * callers' numba caches valid.
  *
  * Built by setuptools as an extension module, so that it is compiled and installed with
- * the package: Python callers use its gamma() (below), numba code the C symbols. */
+ * the package: Python callers use its gamma() (below), numba code the C symbols, and the
+ * IK the learned constraint rows of _native_rows.h (Rows). */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -168,6 +169,8 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
     return out;
 }
 
+#include "_native_rows.h"
+
 static PyMethodDef methods[] = {
     {"gamma", (PyCFunction)(void (*)(void))py_gamma, METH_FASTCALL,
      "gamma(q, params, ints, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)"},
@@ -180,5 +183,16 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC PyInit__native(void) {
     import_array();
-    return PyModule_Create(&module);
+    if (PyType_Ready(&RowsType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (m == NULL) return NULL;
+    Py_INCREF(&RowsType);
+    if (PyModule_AddObject(m, "Rows", (PyObject *)&RowsType) < 0) {
+        Py_DECREF(&RowsType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    static int at_fork = 0;
+    if (!at_fork) at_fork = pthread_atfork(NULL, NULL, on_fork_child) == 0;
+    return m;
 }

@@ -38,6 +38,28 @@ def entry():
     return _native.gamma
 
 
+def cores() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def rows(params, ints, columns, margin: float, exp_floor: float, threaded: bool):
+    """The learned constraint rows at a posture from the native kernel (``_native.Rows``,
+    see ``_native_rows.h``), or None where the kernel is not built or switched off:
+    ``start(q)`` begins an evaluation (on a worker thread when ``threaded``),
+    ``rows(q) -> (C (K, n), d (K,), Gamma (K,))`` returns it (or evaluates q itself when
+    q is not the started posture), with ``C = -dGamma/dq[:, columns]`` (0 on columns
+    -1) and ``d = ln(max(Gamma - margin + 1, exp_floor))``, both float64."""
+    if entry() is None:
+        return None
+    from . import _native
+
+    return _native.Rows(params, ints, columns, margin, exp_floor, threaded)
+
+
 def functions() -> tuple | None:
     """``(gamma_f32, gamma_f64)`` as numba external functions, or None where the library
     is missing or switched off with ``SCA_GYM_NATIVE=0``."""

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import fcl
 import numpy as np
 
-from ..boundary import Boundary
+from ..boundary import Boundary, native
 from ..collision_pairs import load_pairs
 from ..constraints import FLOOR, collision_rows
 from ..constraints import kernels as constraint_kernels
@@ -47,9 +47,14 @@ class CollisionTerms:
 
 class CollisionStrategy:
     """Base class; ``terms(ik, joints)`` is called once per IK iteration after the IK
-    has updated its kinematics at the current configuration."""
+    has updated its kinematics at the current configuration. ``prepare(ik, joints)`` is
+    called before that update, with the same joints: a strategy may start work there
+    that does not need the kinematics."""
 
     name = "base"
+
+    def prepare(self, ik: DifferentialIK, joints: np.ndarray) -> None:
+        """Nothing by default."""
 
     def terms(self, ik: DifferentialIK, joints: np.ndarray) -> CollisionTerms:
         raise NotImplementedError  # pragma: no cover - interface
@@ -72,23 +77,44 @@ class LearnedCollision(CollisionStrategy):
             float32 kernel (the fastest single-posture path).
         margin: rows use Gamma - margin, keeping Gamma >= margin instead of >= 0.
         floor: lower clip of ln(Gamma + 1) (see :func:`collision_rows`).
+        threaded: evaluate the rows on a worker thread (the native kernel's
+            :func:`sca_gym.boundary.native.rows`) while the IK linearises its tasks,
+            which do not depend on them; default: where the process may run on two or
+            more cores. The rows are the same either way.
     """
 
     name = "learned"
 
     def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
-                 floor: float = FLOOR) -> None:
+                 floor: float = FLOOR, threaded: bool | None = None) -> None:
         self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
         self.margin, self.floor = margin, floor
+        self.threaded = native.cores() >= 2 if threaded is None else bool(threaded)
         self._exp_floor = math.exp(floor)
         self._rows_at = constraint_kernels()["rows_at"]
         self._columns: np.ndarray | None = None
+        self._native = None
+
+    def _setup(self, ik, joints) -> None:
+        # Velocity columns: the base's are zero (-1), then the 29 joints.
+        self._columns = np.concatenate([np.full(ik.nv - len(joints), -1),
+                                        np.arange(len(joints))])
+        packed = self.boundary.packed
+        self._native = None if packed is None else native.rows(
+            *packed, self._columns, self.margin, self._exp_floor, self.threaded)
+
+    def prepare(self, ik, joints):
+        if self._columns is None or len(self._columns) != ik.nv:
+            self._setup(ik, joints)
+        if self._native is not None:
+            self._native.start(joints)
 
     def terms(self, ik, joints):
-        # Velocity columns: the base's are zero (-1), then the 29 joints.
         if self._columns is None or len(self._columns) != ik.nv:
-            self._columns = np.concatenate([np.full(ik.nv - len(joints), -1),
-                                            np.arange(len(joints))])
+            self._setup(ik, joints)
+        if self._native is not None:  # the rows started by prepare(), or computed now
+            C, d, _ = self._native.rows(joints)
+            return CollisionTerms(C, d)
         packed = self.boundary.packed
         if packed is not None:  # Gamma, gradient and rows in one compiled call
             C, d, _, finite = self._rows_at(joints, *packed, self._columns, self.margin,

@@ -223,6 +223,7 @@ class DifferentialIK:
         qf = self._q_full
         for it in range(self.iterations):
             qf[self._iq] = q
+            self.collision.prepare(self, q[7:])
             J, e = self._linearise(plan, qf)
             terms = self.collision.terms(self, q[7:])
             rows, errors, soft, weights = J, e, soft_rows, plan.soft_w
@@ -233,7 +234,8 @@ class DifferentialIK:
             H, g, A_eq, b_eq = self._qp_terms(
                 rows, errors, soft, weights, self.damping, hard_rows, q[7:], self._lower,
                 self._upper, self.max_step, lower, upper)
-            res = self.solver.solve(H, g, A_eq, b_eq, terms.C, terms.d, lower, upper)
+            res = self.solver.solve(H, g, A_eq, b_eq, terms.C, terms.d, lower, upper,
+                                    context=None if it else "first")
             if not res.ok:
                 failures.append((it, res.status))
                 break

@@ -1,0 +1,363 @@
+/* The learned self-collision rows of eq. (6) from the native kernel, optionally computed
+ * on a worker thread while the caller does other work (included by _native.c).
+ *
+ *   rows = Rows(params, ints, columns, margin, exp_floor, threaded)
+ *   rows.start(q)          # begin evaluating at q (returns at once when threaded)
+ *   C, d, gamma = rows.rows(q)
+ *
+ * C (K, n) float64 = -dGamma/dq[:, columns] (0 where columns[c] == -1), d (K,) float64 =
+ * ln(max(Gamma - margin + 1, exp_floor)): the same rows as constraints.collision_rows.
+ * rows(q) returns the started job's result when q is the posture start() was given (the
+ * same values after the cast to the weights' dtype), and otherwise evaluates q itself.
+ *
+ * Why: the IK needs these rows once per iteration, and its kinematics (pinocchio, the
+ * task errors) do not depend on them; a worker on the second core hides the ~5 us of
+ * Gamma and gradient behind them. The handoff is lock-free: the worker spins for
+ * SPIN_NS after each job and then sleeps on a condition variable, and a caller that
+ * finds the job not yet picked up (a sleeping worker, a busy core) takes it back and
+ * computes it itself, so a job never waits on the scheduler. The GIL is held throughout
+ * (the worker needs none), so calls on one object never overlap. */
+
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <string.h>
+#include <time.h>
+
+#define SPIN_NS 2000000 /* 2 ms: longer than an IK iteration, short next to a time slice */
+enum { IDLE, PENDING, RUNNING, DONE };
+
+/* fork() copies no threads: a child sees a new generation and starts its own worker */
+static atomic_int fork_generation = 0;
+static void on_fork_child(void) { atomic_fetch_add(&fork_generation, 1); }
+
+typedef struct {
+    PyObject_HEAD
+    PyArrayObject *params, *ints;
+    int type, threaded;
+    int64_t K, J, n;
+    int64_t *columns;
+    double margin, exp_floor;
+    void *q, *gamma, *grad; /* the job: q, Gamma and gradient in the weights' dtype */
+    double *C, *d;
+    int status, has_job;
+    atomic_int state, stop, sleeping;
+    pthread_mutex_t mutex;
+    pthread_cond_t wake;
+    pthread_t thread;
+    int has_thread, generation;
+} RowsObject;
+
+static void cpu_relax(void) {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+}
+
+static int64_t now_ns(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (int64_t)t.tv_sec * 1000000000 + t.tv_nsec;
+}
+
+/* Gamma, gradient and rows of the job's q, into the object's buffers (no Python calls). */
+static void rows_compute(RowsObject *r) {
+    const int64_t K = r->K, J = r->J, n = r->n;
+    const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
+    memset(r->grad, 0, (size_t)(K * J) * size);
+    const int64_t *iv = (const int64_t *)PyArray_DATA(r->ints);
+    if (r->type == NPY_FLOAT32)
+        r->status = sca_gym_gamma_f32(r->q, PyArray_DATA(r->params), iv, r->gamma, r->grad, 1);
+    else
+        r->status = sca_gym_gamma_f64(r->q, PyArray_DATA(r->params), iv, r->gamma, r->grad, 1);
+    if (r->status != 1) return;
+    for (int64_t i = 0; i < K; i++) {
+        double g;
+        if (r->type == NPY_FLOAT32) g = ((float *)r->gamma)[i];
+        else g = ((double *)r->gamma)[i];
+        r->d[i] = log(fmax(g - r->margin + 1.0, r->exp_floor));
+        for (int64_t c = 0; c < n; c++) {
+            const int64_t j = r->columns[c];
+            double v = 0.0;
+            if (j >= 0)
+                v = r->type == NPY_FLOAT32 ? -(double)((float *)r->grad)[i * J + j]
+                                           : -((double *)r->grad)[i * J + j];
+            r->C[i * n + c] = v;
+        }
+    }
+}
+
+static void *rows_worker(void *arg) {
+    RowsObject *r = (RowsObject *)arg;
+    for (;;) {
+        int64_t since = now_ns();
+        int spins = 0;
+        while (atomic_load(&r->state) != PENDING && !atomic_load(&r->stop)) {
+            cpu_relax();
+            if (++spins % 64 || now_ns() - since < SPIN_NS) continue;
+            pthread_mutex_lock(&r->mutex);
+            atomic_store(&r->sleeping, 1);
+            while (atomic_load(&r->state) != PENDING && !atomic_load(&r->stop))
+                pthread_cond_wait(&r->wake, &r->mutex);
+            atomic_store(&r->sleeping, 0);
+            pthread_mutex_unlock(&r->mutex);
+            since = now_ns();
+        }
+        if (atomic_load(&r->stop)) return NULL;
+        int expected = PENDING; /* the caller may have taken the job back */
+        if (!atomic_compare_exchange_strong(&r->state, &expected, RUNNING)) continue;
+        rows_compute(r);
+        atomic_store(&r->state, DONE);
+    }
+}
+
+static void rows_stop_thread(RowsObject *r) {
+    if (!r->has_thread) return;
+    r->has_thread = 0;
+    if (r->generation != atomic_load(&fork_generation)) return; /* a parent's thread */
+    atomic_store(&r->stop, 1);
+    pthread_mutex_lock(&r->mutex);
+    pthread_cond_signal(&r->wake);
+    pthread_mutex_unlock(&r->mutex);
+    pthread_join(r->thread, NULL);
+}
+
+/* After a fork the parent's worker does not exist here, and its job, lock and state
+ * may be half-way: start afresh. */
+static void rows_after_fork(RowsObject *r) {
+    if (!r->has_thread || r->generation == atomic_load(&fork_generation)) return;
+    pthread_mutex_init(&r->mutex, NULL);
+    pthread_cond_init(&r->wake, NULL);
+    r->has_thread = 0;
+    r->has_job = 0;
+    atomic_store(&r->state, IDLE);
+}
+
+/* The worker, started on first use; 0 when it cannot start (the object then computes
+ * every job itself). */
+static int rows_ensure_thread(RowsObject *r) {
+    const int generation = atomic_load(&fork_generation);
+    if (r->has_thread) return 1;
+    atomic_store(&r->stop, 0);
+    atomic_store(&r->sleeping, 0);
+    if (pthread_create(&r->thread, NULL, rows_worker, r) != 0) {
+        r->threaded = 0;
+        return 0;
+    }
+    r->has_thread = 1;
+    r->generation = generation;
+    return 1;
+}
+
+static void rows_dealloc(RowsObject *r) {
+    if (r->params != NULL) { /* initialised */
+        rows_after_fork(r);
+        rows_stop_thread(r);
+        pthread_mutex_destroy(&r->mutex);
+        pthread_cond_destroy(&r->wake);
+    }
+    Py_XDECREF(r->params);
+    Py_XDECREF(r->ints);
+    PyMem_Free(r->columns);
+    PyMem_Free(r->q);
+    PyMem_Free(r->gamma);
+    PyMem_Free(r->grad);
+    PyMem_Free(r->C);
+    PyMem_Free(r->d);
+    Py_TYPE(r)->tp_free((PyObject *)r);
+}
+
+static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
+    static char *names[] = {"params", "ints", "columns", "margin", "exp_floor", "threaded",
+                            NULL};
+    PyObject *params, *ints, *columns_obj;
+    double margin, exp_floor;
+    int threaded;
+    if (r->params != NULL) {
+        PyErr_SetString(PyExc_TypeError, "Rows is initialised once");
+        return -1;
+    }
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "O!O!Oddp", names, &PyArray_Type, &params,
+                                     &PyArray_Type, &ints, &columns_obj, &margin, &exp_floor,
+                                     &threaded))
+        return -1;
+    PyArrayObject *p = (PyArrayObject *)params, *iv_arr = (PyArrayObject *)ints;
+    const int type = PyArray_TYPE(p);
+    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(iv_arr) != NPY_INT64 ||
+        !PyArray_IS_C_CONTIGUOUS(p) || !PyArray_IS_C_CONTIGUOUS(iv_arr) ||
+        PyArray_SIZE(iv_arr) < 6) {
+        PyErr_SetString(PyExc_TypeError,
+                        "params must be contiguous float32 or float64, ints contiguous int64");
+        return -1;
+    }
+    if (!packing_matches(p, iv_arr)) return -1;
+    const int64_t *iv = (const int64_t *)PyArray_DATA(iv_arr);
+    PyArrayObject *cols = (PyArrayObject *)PyArray_FROM_OTF(
+        columns_obj, NPY_INT64, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    if (cols == NULL) return -1;
+    if (PyArray_NDIM(cols) != 1) {
+        Py_DECREF(cols);
+        PyErr_SetString(PyExc_ValueError, "columns must be one-dimensional");
+        return -1;
+    }
+    r->K = iv[0];
+    r->J = iv[5];
+    r->n = PyArray_DIM(cols, 0);
+    const int64_t *cv = (const int64_t *)PyArray_DATA(cols);
+    for (int64_t c = 0; c < r->n; c++)
+        if (cv[c] < -1 || cv[c] >= r->J) {
+            Py_DECREF(cols);
+            PyErr_Format(PyExc_ValueError, "columns must be joint indices below %lld or -1",
+                         (long long)r->J);
+            return -1;
+        }
+    const size_t size = type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
+    r->columns = PyMem_Malloc((size_t)(r->n > 0 ? r->n : 1) * sizeof(int64_t));
+    r->q = PyMem_Malloc((size_t)r->J * size);
+    r->gamma = PyMem_Malloc((size_t)r->K * size);
+    r->grad = PyMem_Malloc((size_t)(r->K * r->J) * size);
+    r->C = PyMem_Malloc((size_t)(r->K * (r->n > 0 ? r->n : 1)) * sizeof(double));
+    r->d = PyMem_Malloc((size_t)r->K * sizeof(double));
+    if (!r->columns || !r->q || !r->gamma || !r->grad || !r->C || !r->d) {
+        Py_DECREF(cols);
+        PyErr_NoMemory();
+        return -1;
+    }
+    memcpy(r->columns, cv, (size_t)r->n * sizeof(int64_t));
+    Py_DECREF(cols);
+    Py_INCREF(params);
+    Py_INCREF(ints);
+    r->params = p;
+    r->ints = iv_arr;
+    r->type = type;
+    r->margin = margin;
+    r->exp_floor = exp_floor;
+    r->threaded = threaded;
+    pthread_mutex_init(&r->mutex, NULL);
+    pthread_cond_init(&r->wake, NULL);
+    atomic_store(&r->state, IDLE);
+    return 0;
+}
+
+/* q as a contiguous (J,) array of the weights' dtype (a new reference), or NULL. */
+static PyArrayObject *rows_posture(RowsObject *r, PyObject *obj) {
+    if (r->params == NULL) {
+        PyErr_SetString(PyExc_TypeError, "Rows was not initialised");
+        return NULL;
+    }
+    PyArrayObject *q = (PyArrayObject *)PyArray_FROM_OTF(
+        obj, r->type, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    if (q != NULL && (PyArray_NDIM(q) != 1 || PyArray_DIM(q, 0) != r->J)) {
+        Py_DECREF(q);
+        PyErr_Format(PyExc_ValueError, "q must have shape (%lld,) in radians",
+                     (long long)r->J);
+        return NULL;
+    }
+    return q;
+}
+
+/* Wait for a job the worker is running, or take back one it has not picked up. */
+static void rows_settle(RowsObject *r, int compute) {
+    int expected = PENDING;
+    if (atomic_compare_exchange_strong(&r->state, &expected, compute ? RUNNING : IDLE)) {
+        if (compute) {
+            rows_compute(r);
+            atomic_store(&r->state, DONE);
+        }
+        return;
+    }
+    int spins = 0;
+    while (atomic_load(&r->state) == RUNNING)
+        if (++spins % 1024) cpu_relax();
+        else sched_yield();
+}
+
+static PyObject *rows_start(RowsObject *r, PyObject *obj) {
+    PyArrayObject *q = rows_posture(r, obj);
+    if (q == NULL) return NULL;
+    rows_after_fork(r);
+    rows_settle(r, 0); /* drop an unused job; the buffers are a running one's until done */
+    const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
+    memcpy(r->q, PyArray_DATA(q), (size_t)r->J * size);
+    Py_DECREF(q);
+    r->has_job = 1;
+    if (r->threaded && rows_ensure_thread(r)) {
+        atomic_store(&r->state, PENDING);
+        if (atomic_load(&r->sleeping)) {
+            pthread_mutex_lock(&r->mutex);
+            pthread_cond_signal(&r->wake);
+            pthread_mutex_unlock(&r->mutex);
+        }
+    } else {
+        atomic_store(&r->state, PENDING); /* computed by rows() */
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *rows_rows(RowsObject *r, PyObject *obj) {
+    PyArrayObject *q = rows_posture(r, obj);
+    if (q == NULL) return NULL;
+    const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
+    rows_after_fork(r);
+    rows_settle(r, 1);
+    if (!r->has_job || memcmp(r->q, PyArray_DATA(q), (size_t)r->J * size) != 0) {
+        memcpy(r->q, PyArray_DATA(q), (size_t)r->J * size); /* not the started posture */
+        rows_compute(r);
+    }
+    Py_DECREF(q);
+    r->has_job = 0;
+    atomic_store(&r->state, IDLE);
+    if (r->status != 1) {
+        PyErr_SetString(PyExc_ValueError, r->status == 0 ? "q contains NaN or inf"
+                                                         : "a layer is wider than MAX_WIDTH");
+        return NULL;
+    }
+    npy_intp cshape[2] = {(npy_intp)r->K, (npy_intp)r->n}, kshape[1] = {(npy_intp)r->K};
+    PyArrayObject *C = (PyArrayObject *)PyArray_SimpleNew(2, cshape, NPY_FLOAT64);
+    PyArrayObject *d = (PyArrayObject *)PyArray_SimpleNew(1, kshape, NPY_FLOAT64);
+    PyArrayObject *g = (PyArrayObject *)PyArray_SimpleNew(1, kshape, r->type);
+    if (C == NULL || d == NULL || g == NULL) {
+        Py_XDECREF(C);
+        Py_XDECREF(d);
+        Py_XDECREF(g);
+        return NULL;
+    }
+    memcpy(PyArray_DATA(C), r->C, (size_t)(r->K * r->n) * sizeof(double));
+    memcpy(PyArray_DATA(d), r->d, (size_t)r->K * sizeof(double));
+    memcpy(PyArray_DATA(g), r->gamma, (size_t)r->K * size);
+    PyObject *out = PyTuple_Pack(3, (PyObject *)C, (PyObject *)d, (PyObject *)g);
+    Py_DECREF(C);
+    Py_DECREF(d);
+    Py_DECREF(g);
+    return out;
+}
+
+static PyObject *rows_threaded(RowsObject *r, void *closure) {
+    (void)closure;
+    return PyBool_FromLong(r->threaded);
+}
+
+static PyMethodDef rows_methods[] = {
+    {"start", (PyCFunction)rows_start, METH_O,
+     "start(q): begin evaluating the rows at q (on the worker thread when threaded)"},
+    {"rows", (PyCFunction)rows_rows, METH_O,
+     "rows(q) -> (C (K, n), d (K,), Gamma (K,)): the rows at q; the started job's "
+     "result when q is the started posture"},
+    {NULL, NULL, 0, NULL}};
+
+static PyGetSetDef rows_getset[] = {
+    {"threaded", (getter)rows_threaded, NULL, "whether jobs run on the worker thread", NULL},
+    {NULL, NULL, NULL, NULL, NULL}};
+
+static PyTypeObject RowsType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "sca_gym.boundary._native.Rows",
+    .tp_basicsize = sizeof(RowsObject),
+    .tp_dealloc = (destructor)rows_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Rows(params, ints, columns, margin, exp_floor, threaded): the learned "
+              "self-collision rows C dq <= d at a posture, optionally on a worker thread",
+    .tp_methods = rows_methods,
+    .tp_getset = rows_getset,
+    .tp_init = (initproc)rows_init,
+    .tp_new = PyType_GenericNew,
+};
