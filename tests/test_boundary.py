@@ -164,6 +164,42 @@ def test_native_kernel_matches_the_numba_kernel(networks, robot):
             gamma(x[:20].copy(), params, ints, True)
 
 
+def test_native_batch_kernel_matches_numpy(networks, robot):
+    """Backend "numba", float32, Gamma alone: the native batch kernel (postures in the
+    vector lanes, partial tiles, several blocks over the threads) gives numpy's Gamma;
+    float64 batches and gradients stay numpy's."""
+    from sca_gym.boundary import native
+    from sca_gym.boundary.kernels import NATIVE_CHUNK
+
+    if native.entry() is None:
+        pytest.skip("the native kernel was not built (no C compiler at install)")
+    b32 = Boundary(networks, robot, backend="numba", dtype=np.float32)
+    ref32 = Boundary(networks, robot, dtype=np.float32)
+    q = robot.sample(2 * NATIVE_CHUNK + 21, 4)
+    q[5] = robot.lower - 0.2  # outside the limits
+    for n in (1, 15, 17, len(q)):
+        g = b32.gamma(q[:n])
+        assert g.shape == (n, 10) and g.dtype == np.float32
+        np.testing.assert_allclose(g, ref32.gamma(q[:n]), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(b32.gamma(q[::2]), ref32.gamma(q[::2]), rtol=1e-4,
+                               atol=1e-4)  # not contiguous
+    g, d = b32.gamma_and_grad(q[:40])  # gradients: numpy's batch
+    np.testing.assert_array_equal(g, ref32.gamma_and_grad(q[:40])[0])
+    b64 = Boundary(networks, robot, backend="numba")
+    np.testing.assert_array_equal(b64.gamma(q[:40]), Boundary(networks, robot).gamma(q[:40]))
+    from sca_gym.boundary import _native
+
+    params, ints = b32.packed
+    with pytest.raises(TypeError, match="float32"):
+        _native.gamma_batch(q[:4], params, ints, np.empty((4, 10), np.float32))
+    with pytest.raises(ValueError, match="out"):
+        _native.gamma_batch(q[:4].astype(np.float32), params, ints,
+                            np.empty((3, 10), np.float32))
+    with pytest.raises(TypeError, match="packing"):
+        _native.gamma_batch(q[:4].astype(np.float32), params[:-1].copy(), ints,
+                            np.empty((4, 10), np.float32))
+
+
 def test_native_rows_are_the_collision_rows(networks, robot):
     """_native.Rows (the IK's learned rows, on a worker thread or in line) gives
     collision_rows of the kernel's Gamma and gradient, for the posture asked even when

@@ -4,8 +4,9 @@ On the same uniform random whole-body postures, in one process, it times
 
 * learned Gamma (+ gradient) of all ten submodels: numpy and numba (float64 and
   float32) single postures (backend "numba" runs the native C kernel where it is built;
-  then the numba-loop kernel, its fallback, is timed beside it); numpy (both dtypes)
-  and torch batches on CPU, and torch on CUDA when present;
+  then the numba-loop kernel, its fallback, is timed beside it); numpy (both dtypes),
+  numba float32 (Gamma alone in the native batch kernel) and torch batches on CPU, and
+  torch on CUDA when present;
 * :class:`MeshChecker` exact (every pair's mesh distance) and cascade (exact labels);
 * PyBullet ``getClosestPoints`` over the same link pairs (:class:`BulletChecker`);
 
@@ -132,7 +133,9 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
                                                                 dtype=np.float32), qb32),
                           ("torch batch cpu float32",
                            Boundary.load(models, margin, robot, backend="torch",
-                                         dtype=np.float32), qb32)):
+                                         dtype=np.float32), qb32),
+                          # Gamma alone in the native batch kernel (its gradients: numpy)
+                          ("numba batch float32", numba32, qb32)):
         g = _throughput(b.gamma, data)
         gg = _throughput(b.gamma_and_grad, data)
         rows[f"learned {name}"] = {"per_posture_s": 1 / g, "postures_per_s": g,

@@ -44,6 +44,16 @@
 #define SHUF2(x, y, ...) __builtin_shuffle(x, y, (VI){__VA_ARGS__}) /* VI: the int vector */
 #endif
 
+/* The float32 tanh's rational approximant, tanh(v) = v P(v^2) / Q(v^2) on |v| <= 9 (see
+ * _native_kernel.h), shared by the single-posture and the batch kernels. */
+#define RATIONAL_TANH_P(u)                                                                \
+    ((T)9.9999990678561620e-01 + (u) * ((T)1.3373191747272678e-01 + (u) * (              \
+     (T)3.4865722997235588e-03 + (u) * ((T)2.0471586420453120e-05                         \
+                                        + (u) * (T)1.3183759038088421e-08))))
+#define RATIONAL_TANH_Q(u)                                                                \
+    ((T)1.0 + (u) * ((T)4.6706488742092150e-01 + (u) * ((T)2.5841949088485690e-02 + (u) * ( \
+     (T)3.2713657596401990e-04 + (u) * (T)7.7024980328179430e-07))))
+
 /* float: 8 lanes. hadd is AVX's within-128-bit-lane pairwise add; three rounds and a
  * final swap of halves leave the 8 row sums in order. */
 #define T float
@@ -79,6 +89,12 @@
         SHUF2(u0, u1, 0, 1, 4, 5) + SHUF2(u0, u1, 2, 3, 6, 7);                             \
     })
 #include "_native_kernel.h"
+#undef T
+#undef IT
+#undef L
+#undef SUF
+#undef HADD
+#undef REDUCE
 
 /* Whether params and ints have the sizes compiled.pack gives them (ints: the six sizes,
  * then K used-joint counts and K x W indices), so that a mismatched pair is an error,
@@ -170,10 +186,53 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
 }
 
 #include "_native_rows.h"
+#include "_native_batch.h"
+
+/* gamma_batch(q, params, ints, out): Gamma of float32 postures q (N, J), finite and
+ * C-contiguous, into out (N, K) float32; the GIL is released, so that threads can split a
+ * batch. */
+static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    (void)self;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "gamma_batch(q, params, ints, out) takes 4 arguments");
+        return NULL;
+    }
+    for (int i = 0; i < 4; i++)
+        if (!PyArray_Check(args[i]) || !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i]) ||
+            PyArray_TYPE((PyArrayObject *)args[i]) != (i == 2 ? NPY_INT64 : NPY_FLOAT32)) {
+            PyErr_SetString(PyExc_TypeError, "gamma_batch takes contiguous float32 q, "
+                                             "params and out, and int64 ints");
+            return NULL;
+        }
+    PyArrayObject *q = (PyArrayObject *)args[0], *p = (PyArrayObject *)args[1],
+                  *ints = (PyArrayObject *)args[2], *out = (PyArrayObject *)args[3];
+    if (PyArray_SIZE(ints) < 6 || !packing_matches(p, ints)) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "ints is too short");
+        return NULL;
+    }
+    const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
+    if (iv[1] > MAX_WIDTH || iv[2] > MAX_WIDTH || iv[3] > MAX_WIDTH || iv[4] > MAX_WIDTH) {
+        PyErr_SetString(PyExc_ValueError, "a layer is wider than MAX_WIDTH");
+        return NULL;
+    }
+    if (PyArray_NDIM(q) != 2 || PyArray_DIM(q, 1) != iv[5] || PyArray_NDIM(out) != 2 ||
+        PyArray_DIM(out, 0) != PyArray_DIM(q, 0) || PyArray_DIM(out, 1) != iv[0]) {
+        PyErr_Format(PyExc_ValueError, "q must be (N, %lld) and out (N, %lld)",
+                     (long long)iv[5], (long long)iv[0]);
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    sca_gym_gamma_batch_f32(PyArray_DATA(q), PyArray_DIM(q, 0), PyArray_DATA(p), iv,
+                            PyArray_DATA(out));
+    Py_END_ALLOW_THREADS
+    Py_RETURN_NONE;
+}
 
 static PyMethodDef methods[] = {
     {"gamma", (PyCFunction)(void (*)(void))py_gamma, METH_FASTCALL,
      "gamma(q, params, ints, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)"},
+    {"gamma_batch", (PyCFunction)(void (*)(void))py_gamma_batch, METH_FASTCALL,
+     "gamma_batch(q, params, ints, out): Gamma of float32 postures q (N, J) into out (N, K)"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

@@ -12,11 +12,13 @@
  *
  * Why: the IK needs these rows once per iteration, and its kinematics (pinocchio, the
  * task errors) do not depend on them; a worker on the second core hides the ~5 us of
- * Gamma and gradient behind them. The handoff is lock-free: the worker spins for
- * SPIN_NS after each job and then sleeps on a condition variable, and a caller that
- * finds the job not yet picked up (a sleeping worker, a busy core) takes it back and
- * computes it itself, so a job never waits on the scheduler. The GIL is held throughout
- * (the worker needs none), so calls on one object never overlap. */
+ * Gamma and gradient behind them. The handoff is lock-free and the caller never makes a
+ * system call for it: the worker spins for SPIN_NS after each job, then naps NAP_NS at a
+ * time, and only after NAPS naps in a row sleeps on a condition variable that start()
+ * signals. A worker takes only jobs posted while it was awake (one just woken from a
+ * nap runs slowly and would make the caller wait); the caller takes back a job not
+ * picked up and computes it itself, so a job never waits on the scheduler. The GIL is
+ * held throughout (the worker needs none), so calls on one object never overlap. */
 
 #include <pthread.h>
 #include <sched.h>
@@ -25,6 +27,8 @@
 #include <time.h>
 
 #define SPIN_NS 2000000 /* 2 ms: longer than an IK iteration, short next to a time slice */
+#define NAP_NS 1000000  /* 1 ms naps, NAPS of them (~0.2 s) before a deep sleep */
+#define NAPS 200
 enum { IDLE, PENDING, RUNNING, DONE };
 
 /* fork() copies no threads: a child sees a new generation and starts its own worker */
@@ -42,6 +46,7 @@ typedef struct {
     double *C, *d;
     int status, has_job;
     atomic_int state, stop, sleeping;
+    atomic_long posted; /* jobs posted so far */
     pthread_mutex_t mutex;
     pthread_cond_t wake;
     pthread_t thread;
@@ -89,25 +94,40 @@ static void rows_compute(RowsObject *r) {
 
 static void *rows_worker(void *arg) {
     RowsObject *r = (RowsObject *)arg;
+    long seen = atomic_load(&r->posted); /* jobs posted before this worker was awake */
+    int64_t since = now_ns();
+    int spins = 0, naps = 0;
     for (;;) {
-        int64_t since = now_ns();
-        int spins = 0;
-        while (atomic_load(&r->state) != PENDING && !atomic_load(&r->stop)) {
-            cpu_relax();
-            if (++spins % 64 || now_ns() - since < SPIN_NS) continue;
+        if (atomic_load(&r->stop)) return NULL;
+        if (atomic_load(&r->state) == PENDING && atomic_load(&r->posted) > seen) {
+            const long job = atomic_load(&r->posted);
+            int expected = PENDING; /* the caller may have taken the job back */
+            if (atomic_compare_exchange_strong(&r->state, &expected, RUNNING)) {
+                rows_compute(r);
+                atomic_store(&r->state, DONE);
+            }
+            seen = job;
+            since = now_ns();
+            naps = 0;
+            continue;
+        }
+        cpu_relax();
+        if (++spins % 64 || now_ns() - since < SPIN_NS) continue;
+        if (naps < NAPS) {
+            struct timespec t = {0, NAP_NS};
+            nanosleep(&t, NULL);
+            naps++;
+        } else {
             pthread_mutex_lock(&r->mutex);
             atomic_store(&r->sleeping, 1);
             while (atomic_load(&r->state) != PENDING && !atomic_load(&r->stop))
                 pthread_cond_wait(&r->wake, &r->mutex);
             atomic_store(&r->sleeping, 0);
             pthread_mutex_unlock(&r->mutex);
-            since = now_ns();
+            naps = 0;
         }
-        if (atomic_load(&r->stop)) return NULL;
-        int expected = PENDING; /* the caller may have taken the job back */
-        if (!atomic_compare_exchange_strong(&r->state, &expected, RUNNING)) continue;
-        rows_compute(r);
-        atomic_store(&r->state, DONE);
+        seen = atomic_load(&r->posted); /* awake again: leave what is pending now */
+        since = now_ns();
     }
 }
 
@@ -282,6 +302,7 @@ static PyObject *rows_start(RowsObject *r, PyObject *obj) {
     Py_DECREF(q);
     r->has_job = 1;
     if (r->threaded && rows_ensure_thread(r)) {
+        atomic_fetch_add(&r->posted, 1);
         atomic_store(&r->state, PENDING);
         if (atomic_load(&r->sleeping)) {
             pthread_mutex_lock(&r->mutex);

@@ -50,9 +50,9 @@ class Boundary:
         networks: per submodel number, its network (mirrored ones may be missing).
         robot: the robot whose joint order and limits define the inputs.
         backend: "numpy" (default), "numba" (compiled single-posture path: the native C
-            kernel where the package built it, else numba loops; batches use numpy;
-            fastest in float32) or "torch" (batches on ``device``; single postures use
-            numpy).
+            kernel where the package built it, else numba loops; float32 batches of
+            Gamma alone in the native batch kernel, other batches in numpy; fastest in
+            float32) or "torch" (batches on ``device``; single postures use numpy).
         device: torch device for the torch backend ("cpu" or "cuda").
         dtype: np.float64 (default) or np.float32.
         cards: model cards, kept for reference.
@@ -184,6 +184,10 @@ class Boundary:
                 g = g.cpu().numpy()
                 d = d.cpu().numpy() if d is not None else None
             return g, d
+        if not grad and self._numba is not None:
+            gamma = self._numba.batch_gamma(q)  # float32: the native batch kernel
+            if gamma is not None:
+                return gamma, None
         return self._numpy.batch(q, grad)
 
     # -- public API ----------------------------------------------------------------------

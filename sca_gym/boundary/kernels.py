@@ -4,7 +4,9 @@
   (blocks of postures, one per core); a dedicated path for one posture.
 * :class:`NumbaKernel`: the same arithmetic compiled (:mod:`.compiled`), for one
   posture (the IK, safety-filter and planner inner loop, where numpy's per-call
-  overhead dominates).
+  overhead dominates); float32 batches of Gamma alone in the native batch kernel
+  (``_native_batch.h``: postures in the vector lanes, every layer's accumulators in
+  registers), blocks of :data:`NATIVE_CHUNK` postures spread over the cores.
 * :class:`TorchKernel`: the same batched matmuls in torch on CPU or CUDA, analytic
   gradient (no autograd).
 
@@ -24,6 +26,7 @@ from .fused import FusedWeights
 
 BATCH_CHUNK = 512  #: postures per block in batch evaluation (activations stay in L2)
 CUDA_CHUNK = 1 << 18  #: postures per block on CUDA (bounds the activations' memory)
+NATIVE_CHUNK = 4096  #: postures per call of the native batch kernel (~3 ms a call)
 
 _POOL = None
 
@@ -207,6 +210,31 @@ class NumbaKernel:
         # Python callers go straight to the native kernel's entry point where it is
         # built (a numba dispatch costs more than the kernel's own arithmetic).
         self.entry = native_entry() if "single_native" in kernels() else None
+        self._gamma_batch = None
+        if self.entry is not None and self.params.dtype == np.float32:
+            from . import _native
+
+            self._gamma_batch = _native.gamma_batch
+
+    def batch_gamma(self, q: np.ndarray) -> np.ndarray | None:
+        """Gamma (N, K) of finite float32 postures (N, J) from the native batch kernel,
+        blocks of :data:`NATIVE_CHUNK` over the cores (the kernel releases the GIL);
+        None where there is no native batch kernel (not built, or float64 weights)."""
+        if self._gamma_batch is None:
+            return None
+        q = np.ascontiguousarray(q, dtype=np.float32)
+        n = len(q)
+        gamma = np.empty((n, self.fw.n_outputs), dtype=np.float32)
+        run, params, ints = self._gamma_batch, self.params, self.ints
+
+        def block(s: int) -> None:
+            run(q[s:s + NATIVE_CHUNK], params, ints, gamma[s:s + NATIVE_CHUNK])
+
+        if n <= NATIVE_CHUNK:
+            block(0)
+        else:
+            list(_pool().map(block, range(0, n, NATIVE_CHUNK)))
+        return gamma
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         if self.entry is not None:  # ValueError on NaN/inf or a wrong shape
