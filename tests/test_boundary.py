@@ -219,11 +219,10 @@ def test_native_rows_are_the_collision_rows(networks, robot):
                 pytest.skip("the native kernel was not built (no C compiler at install)")
             for i, x in enumerate(q):
                 rows.start(q[i - 1] if i % 3 == 0 else x)  # every third: another posture
-                C, d, g = rows.rows(x)
+                C, d = rows.rows(x)
                 g_ref, grad = b.gamma_and_grad(x)
                 C_ref, d_ref = collision_rows(g_ref, grad, -1.0, 0.2, columns)
                 assert C.shape == (10, 35) and C.dtype == d.dtype == np.float64
-                np.testing.assert_array_equal(g, g_ref)
                 np.testing.assert_array_equal(C, C_ref)
                 np.testing.assert_array_equal(d, d_ref)
             bad = q[0].copy()
@@ -233,6 +232,13 @@ def test_native_rows_are_the_collision_rows(networks, robot):
                 rows.rows(bad)
             with pytest.raises(ValueError, match="shape"):
                 rows.rows(q[0][:28])
+            # a strided float64 view, a float32 copy and a list: the same rows
+            for same in (np.stack([q[1], q[2]], axis=1)[:, 0], q[1].astype(np.float32),
+                         q[1].tolist()):
+                rows.start(same)
+                ref = rows.rows(np.array(same, dtype=np.float64))[0]
+                rows.start(same)
+                np.testing.assert_array_equal(rows.rows(same)[0], ref)
         with pytest.raises(ValueError, match="columns"):
             native.rows(*b.packed, np.array([0, 29]), 0.0, 0.5, False)
         with pytest.raises(TypeError, match="packing"):

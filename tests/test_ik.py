@@ -216,8 +216,8 @@ def test_rows_on_a_worker_thread_give_the_same_ik(robot, standing):
     np.testing.assert_array_equal(q_threaded, q_inline)
     _FORKED["rows"] = threaded._native
     with multiprocessing.get_context("fork").Pool(1) as pool:
-        on_thread, (C, d, _) = pool.apply_async(_rows_in_child, (q_inline[7:],)).get(60)
-    C_ref, d_ref, _ = inline._native.rows(q_inline[7:])
+        on_thread, (C, d) = pool.apply_async(_rows_in_child, (q_inline[7:],)).get(60)
+    C_ref, d_ref = inline._native.rows(q_inline[7:])
     assert on_thread
     np.testing.assert_array_equal(C, C_ref)
     np.testing.assert_array_equal(d, d_ref)

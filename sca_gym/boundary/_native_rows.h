@@ -3,7 +3,7 @@
  *
  *   rows = Rows(params, ints, columns, margin, exp_floor, threaded)
  *   rows.start(q)          # begin evaluating at q (returns at once when threaded)
- *   C, d, gamma = rows.rows(q)
+ *   C, d = rows.rows(q)
  *
  * C (K, n) float64 = -dGamma/dq[:, columns] (0 where columns[c] == -1), d (K,) float64 =
  * ln(max(Gamma - margin + 1, exp_floor)): the same rows as constraints.collision_rows.
@@ -260,20 +260,48 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
 }
 
 /* q as a contiguous (J,) array of the weights' dtype (a new reference), or NULL. */
-static PyArrayObject *rows_posture(RowsObject *r, PyObject *obj) {
+/* q as J values of the weights' dtype into dst: straight from a 1-D float64 or float32
+ * array (the IK's joints, a strided view), otherwise through numpy's conversion. 0 with
+ * an exception set when q is not (J,). */
+static int rows_load(RowsObject *r, PyObject *obj, void *dst) {
     if (r->params == NULL) {
         PyErr_SetString(PyExc_TypeError, "Rows was not initialised");
-        return NULL;
+        return 0;
     }
-    PyArrayObject *q = (PyArrayObject *)PyArray_FROM_OTF(
-        obj, r->type, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
-    if (q != NULL && (PyArray_NDIM(q) != 1 || PyArray_DIM(q, 0) != r->J)) {
+    PyArrayObject *q = NULL;
+    if (PyArray_Check(obj)) {
+        q = (PyArrayObject *)obj;
+        Py_INCREF(q);
+    } else {
+        q = (PyArrayObject *)PyArray_FROM_OTF(obj, r->type, NPY_ARRAY_IN_ARRAY |
+                                                              NPY_ARRAY_FORCECAST);
+        if (q == NULL) return 0;
+    }
+    if (PyArray_NDIM(q) != 1 || PyArray_DIM(q, 0) != r->J) {
         Py_DECREF(q);
         PyErr_Format(PyExc_ValueError, "q must have shape (%lld,) in radians",
                      (long long)r->J);
-        return NULL;
+        return 0;
     }
-    return q;
+    const int type = PyArray_TYPE(q);
+    if (type != NPY_FLOAT64 && type != NPY_FLOAT32) { /* other dtypes: numpy casts */
+        PyArrayObject *cast = (PyArrayObject *)PyArray_FROM_OTF(
+            (PyObject *)q, r->type, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+        Py_DECREF(q);
+        if (cast == NULL) return 0;
+        q = cast;
+    }
+    const char *src = PyArray_DATA(q);
+    const npy_intp stride = PyArray_STRIDE(q, 0);
+    const int from64 = PyArray_TYPE(q) == NPY_FLOAT64;
+    for (int64_t j = 0; j < r->J; j++) {
+        const double v = from64 ? *(const double *)(src + j * stride)
+                                : (double)*(const float *)(src + j * stride);
+        if (r->type == NPY_FLOAT32) ((float *)dst)[j] = (float)v;
+        else ((double *)dst)[j] = v;
+    }
+    Py_DECREF(q);
+    return 1;
 }
 
 /* Wait for a job the worker is running, or take back one it has not picked up. */
@@ -293,13 +321,16 @@ static void rows_settle(RowsObject *r, int compute) {
 }
 
 static PyObject *rows_start(RowsObject *r, PyObject *obj) {
-    PyArrayObject *q = rows_posture(r, obj);
-    if (q == NULL) return NULL;
+    double q[MAX_WIDTH]; /* room for J values of either dtype */
+    if (r->J > MAX_WIDTH) {
+        PyErr_SetString(PyExc_ValueError, "more joints than MAX_WIDTH");
+        return NULL;
+    }
+    if (!rows_load(r, obj, q)) return NULL;
     rows_after_fork(r);
     rows_settle(r, 0); /* drop an unused job; the buffers are a running one's until done */
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
-    memcpy(r->q, PyArray_DATA(q), (size_t)r->J * size);
-    Py_DECREF(q);
+    memcpy(r->q, q, (size_t)r->J * size);
     r->has_job = 1;
     if (r->threaded && rows_ensure_thread(r)) {
         atomic_fetch_add(&r->posted, 1);
@@ -316,16 +347,19 @@ static PyObject *rows_start(RowsObject *r, PyObject *obj) {
 }
 
 static PyObject *rows_rows(RowsObject *r, PyObject *obj) {
-    PyArrayObject *q = rows_posture(r, obj);
-    if (q == NULL) return NULL;
+    double q[MAX_WIDTH];
+    if (r->J > MAX_WIDTH) {
+        PyErr_SetString(PyExc_ValueError, "more joints than MAX_WIDTH");
+        return NULL;
+    }
+    if (!rows_load(r, obj, q)) return NULL;
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
     rows_after_fork(r);
     rows_settle(r, 1);
-    if (!r->has_job || memcmp(r->q, PyArray_DATA(q), (size_t)r->J * size) != 0) {
-        memcpy(r->q, PyArray_DATA(q), (size_t)r->J * size); /* not the started posture */
+    if (!r->has_job || memcmp(r->q, q, (size_t)r->J * size) != 0) {
+        memcpy(r->q, q, (size_t)r->J * size); /* not the started posture */
         rows_compute(r);
     }
-    Py_DECREF(q);
     r->has_job = 0;
     atomic_store(&r->state, IDLE);
     if (r->status != 1) {
@@ -336,20 +370,16 @@ static PyObject *rows_rows(RowsObject *r, PyObject *obj) {
     npy_intp cshape[2] = {(npy_intp)r->K, (npy_intp)r->n}, kshape[1] = {(npy_intp)r->K};
     PyArrayObject *C = (PyArrayObject *)PyArray_SimpleNew(2, cshape, NPY_FLOAT64);
     PyArrayObject *d = (PyArrayObject *)PyArray_SimpleNew(1, kshape, NPY_FLOAT64);
-    PyArrayObject *g = (PyArrayObject *)PyArray_SimpleNew(1, kshape, r->type);
-    if (C == NULL || d == NULL || g == NULL) {
+    if (C == NULL || d == NULL) {
         Py_XDECREF(C);
         Py_XDECREF(d);
-        Py_XDECREF(g);
         return NULL;
     }
     memcpy(PyArray_DATA(C), r->C, (size_t)(r->K * r->n) * sizeof(double));
     memcpy(PyArray_DATA(d), r->d, (size_t)r->K * sizeof(double));
-    memcpy(PyArray_DATA(g), r->gamma, (size_t)r->K * size);
-    PyObject *out = PyTuple_Pack(3, (PyObject *)C, (PyObject *)d, (PyObject *)g);
+    PyObject *out = PyTuple_Pack(2, (PyObject *)C, (PyObject *)d);
     Py_DECREF(C);
     Py_DECREF(d);
-    Py_DECREF(g);
     return out;
 }
 
@@ -362,7 +392,7 @@ static PyMethodDef rows_methods[] = {
     {"start", (PyCFunction)rows_start, METH_O,
      "start(q): begin evaluating the rows at q (on the worker thread when threaded)"},
     {"rows", (PyCFunction)rows_rows, METH_O,
-     "rows(q) -> (C (K, n), d (K,), Gamma (K,)): the rows at q; the started job's "
+     "rows(q) -> (C (K, n), d (K,)): the rows at q; the started job's "
      "result when q is the started posture"},
     {NULL, NULL, 0, NULL}};
 

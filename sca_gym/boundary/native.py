@@ -50,7 +50,7 @@ def rows(params, ints, columns, margin: float, exp_floor: float, threaded: bool)
     """The learned constraint rows at a posture from the native kernel (``_native.Rows``,
     see ``_native_rows.h``), or None where the kernel is not built or switched off:
     ``start(q)`` begins an evaluation (on a worker thread when ``threaded``),
-    ``rows(q) -> (C (K, n), d (K,), Gamma (K,))`` returns it (or evaluates q itself when
+    ``rows(q) -> (C (K, n), d (K,))`` returns it (or evaluates q itself when
     q is not the started posture), with ``C = -dGamma/dq[:, columns]`` (0 on columns
     -1) and ``d = ln(max(Gamma - margin + 1, exp_floor))``, both float64."""
     if entry() is None:

@@ -113,7 +113,7 @@ class LearnedCollision(CollisionStrategy):
         if self._columns is None or len(self._columns) != ik.nv:
             self._setup(ik, joints)
         if self._native is not None:  # the rows started by prepare(), or computed now
-            C, d, _ = self._native.rows(joints)
+            C, d = self._native.rows(joints)
             return CollisionTerms(C, d)
         packed = self.boundary.packed
         if packed is not None:  # Gamma, gradient and rows in one compiled call
