@@ -239,6 +239,20 @@ def test_native_rows_are_the_collision_rows(networks, robot):
                 ref = rows.rows(np.array(same, dtype=np.float64))[0]
                 rows.start(same)
                 np.testing.assert_array_equal(rows.rows(same)[0], ref)
+        # two threaded objects share the worker: jobs posted in turn, each its own rows
+        first, second = (native.rows(*b.packed, columns, m, math.exp(-1.0), True)
+                         for m in (0.0, 0.5))
+        for x, y in zip(q[:6], q[6:], strict=True):
+            first.start(x)
+            second.start(y)
+            for rows, z, m in ((second, y, 0.5), (first, x, 0.0)):
+                g_ref, grad = b.gamma_and_grad(z)
+                C_ref, d_ref = collision_rows(g_ref, grad, -1.0, m, columns)
+                C, d = rows.rows(z)
+                np.testing.assert_array_equal(C, C_ref)
+                np.testing.assert_array_equal(d, d_ref)
+        first.start(q[0])
+        del first  # a job still posted: the object leaves the worker cleanly
         with pytest.raises(ValueError, match="columns"):
             native.rows(*b.packed, np.array([0, 29]), 0.0, 0.5, False)
         with pytest.raises(TypeError, match="packing"):

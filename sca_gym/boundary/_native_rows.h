@@ -12,13 +12,15 @@
  *
  * Why: the IK needs these rows once per iteration, and its kinematics (pinocchio, the
  * task errors) do not depend on them; a worker on the second core hides the ~5 us of
- * Gamma and gradient behind them. The handoff is lock-free and the caller never makes a
- * system call for it: the worker spins for SPIN_NS after each job, then naps NAP_NS at a
- * time, and only after NAPS naps in a row sleeps on a condition variable that start()
- * signals. A worker takes only jobs posted while it was awake (one just woken from a
- * nap runs slowly and would make the caller wait); the caller takes back a job not
- * picked up and computes it itself, so a job never waits on the scheduler. The GIL is
- * held throughout (the worker needs none), so calls on one object never overlap. */
+ * Gamma and gradient behind them. One worker thread serves every threaded Rows of the
+ * process (two IKs used in turn must not have two threads spinning on two cores). The
+ * handoff is lock-free for the caller, which never makes a system call for it: the
+ * worker spins for SPIN_NS after each job, then naps NAP_NS at a time, and only after
+ * NAPS naps in a row sleeps on a condition variable that start() signals. It takes only
+ * jobs posted while it was awake (one just woken from a nap runs slowly and would make
+ * the caller wait); the caller takes back a job not picked up and computes it itself,
+ * so a job never waits on the scheduler. The GIL is held throughout (the worker needs
+ * none), so calls on one object never overlap. */
 
 #include <pthread.h>
 #include <sched.h>
@@ -31,10 +33,6 @@
 #define NAPS 200
 enum { IDLE, PENDING, RUNNING, DONE };
 
-/* fork() copies no threads: a child sees a new generation and starts its own worker */
-static atomic_int fork_generation = 0;
-static void on_fork_child(void) { atomic_fetch_add(&fork_generation, 1); }
-
 typedef struct {
     PyObject_HEAD
     PyArrayObject *params, *ints;
@@ -44,14 +42,33 @@ typedef struct {
     double margin, exp_floor;
     void *q, *gamma, *grad; /* the job: q, Gamma and gradient in the weights' dtype */
     double *C, *d;
-    int status, has_job;
-    atomic_int state, stop, sleeping;
-    atomic_long posted; /* jobs posted so far */
-    pthread_mutex_t mutex;
-    pthread_cond_t wake;
-    pthread_t thread;
-    int has_thread, generation;
+    int status, has_job, registered;
+    atomic_int state;
+    atomic_long ticket; /* the job's place in the worker's postings */
 } RowsObject;
+
+/* The shared worker: the threaded objects it serves (under worker_lock), the number of
+ * jobs posted so far, and its sleep. */
+#define MAX_SERVED 256
+static RowsObject *served[MAX_SERVED];
+static int n_served = 0;
+static pthread_mutex_t worker_lock = PTHREAD_MUTEX_INITIALIZER;
+static pthread_cond_t worker_wake = PTHREAD_COND_INITIALIZER;
+static atomic_long posted = 0;
+static atomic_int worker_sleeping = 0, worker_running = 0;
+
+/* fork() copies no threads: the child starts its own worker when it needs one, and a
+ * job the parent's worker was running is pending again (its q is intact). */
+static void on_fork_child(void) {
+    pthread_mutex_init(&worker_lock, NULL);
+    pthread_cond_init(&worker_wake, NULL);
+    atomic_store(&worker_running, 0);
+    atomic_store(&worker_sleeping, 0);
+    for (int i = 0; i < n_served; i++) {
+        int expected = RUNNING;
+        atomic_compare_exchange_strong(&served[i]->state, &expected, PENDING);
+    }
+}
 
 static void cpu_relax(void) {
 #if defined(__x86_64__) || defined(__i386__)
@@ -93,23 +110,32 @@ static void rows_compute(RowsObject *r) {
 }
 
 static void *rows_worker(void *arg) {
-    RowsObject *r = (RowsObject *)arg;
-    long seen = atomic_load(&r->posted); /* jobs posted before this worker was awake */
+    (void)arg;
+    long fresh = atomic_load(&posted); /* jobs posted before the worker was awake */
+    long scanned = fresh;
     int64_t since = now_ns();
     int spins = 0, naps = 0;
     for (;;) {
-        if (atomic_load(&r->stop)) return NULL;
-        if (atomic_load(&r->state) == PENDING && atomic_load(&r->posted) > seen) {
-            const long job = atomic_load(&r->posted);
-            int expected = PENDING; /* the caller may have taken the job back */
-            if (atomic_compare_exchange_strong(&r->state, &expected, RUNNING)) {
-                rows_compute(r);
-                atomic_store(&r->state, DONE);
+        const long now_posted = atomic_load(&posted);
+        if (now_posted != scanned) {
+            RowsObject *job = NULL;
+            pthread_mutex_lock(&worker_lock); /* an object leaves only under the lock */
+            for (int i = 0; i < n_served && job == NULL; i++) {
+                RowsObject *r = served[i];
+                int expected = PENDING; /* the caller may have taken the job back */
+                if (atomic_load(&r->ticket) > fresh &&
+                    atomic_compare_exchange_strong(&r->state, &expected, RUNNING))
+                    job = r;
             }
-            seen = job;
-            since = now_ns();
-            naps = 0;
-            continue;
+            pthread_mutex_unlock(&worker_lock);
+            if (job != NULL) { /* RUNNING: its owner waits for DONE before freeing it */
+                rows_compute(job);
+                atomic_store(&job->state, DONE);
+                since = now_ns();
+                naps = 0;
+                continue; /* another object may have a job too */
+            }
+            scanned = now_posted;
         }
         cpu_relax();
         if (++spins % 64 || now_ns() - since < SPIN_NS) continue;
@@ -118,63 +144,60 @@ static void *rows_worker(void *arg) {
             nanosleep(&t, NULL);
             naps++;
         } else {
-            pthread_mutex_lock(&r->mutex);
-            atomic_store(&r->sleeping, 1);
-            while (atomic_load(&r->state) != PENDING && !atomic_load(&r->stop))
-                pthread_cond_wait(&r->wake, &r->mutex);
-            atomic_store(&r->sleeping, 0);
-            pthread_mutex_unlock(&r->mutex);
+            pthread_mutex_lock(&worker_lock);
+            atomic_store(&worker_sleeping, 1);
+            while (atomic_load(&posted) == scanned)
+                pthread_cond_wait(&worker_wake, &worker_lock);
+            atomic_store(&worker_sleeping, 0);
+            pthread_mutex_unlock(&worker_lock);
             naps = 0;
         }
-        seen = atomic_load(&r->posted); /* awake again: leave what is pending now */
+        fresh = scanned = atomic_load(&posted); /* awake again: leave what is pending */
         since = now_ns();
     }
+    return NULL;
 }
 
-static void rows_stop_thread(RowsObject *r) {
-    if (!r->has_thread) return;
-    r->has_thread = 0;
-    if (r->generation != atomic_load(&fork_generation)) return; /* a parent's thread */
-    atomic_store(&r->stop, 1);
-    pthread_mutex_lock(&r->mutex);
-    pthread_cond_signal(&r->wake);
-    pthread_mutex_unlock(&r->mutex);
-    pthread_join(r->thread, NULL);
-}
-
-/* After a fork the parent's worker does not exist here, and its job, lock and state
- * may be half-way: start afresh. */
-static void rows_after_fork(RowsObject *r) {
-    if (!r->has_thread || r->generation == atomic_load(&fork_generation)) return;
-    pthread_mutex_init(&r->mutex, NULL);
-    pthread_cond_init(&r->wake, NULL);
-    r->has_thread = 0;
-    r->has_job = 0;
-    atomic_store(&r->state, IDLE);
-}
-
-/* The worker, started on first use; 0 when it cannot start (the object then computes
- * every job itself). */
-static int rows_ensure_thread(RowsObject *r) {
-    const int generation = atomic_load(&fork_generation);
-    if (r->has_thread) return 1;
-    atomic_store(&r->stop, 0);
-    atomic_store(&r->sleeping, 0);
-    if (pthread_create(&r->thread, NULL, rows_worker, r) != 0) {
-        r->threaded = 0;
-        return 0;
+/* Serve r from the shared worker, starting it on first use; 0 when that cannot be (the
+ * object then computes every job itself). */
+static int rows_serve(RowsObject *r) {
+    if (r->registered && atomic_load(&worker_running)) return 1;
+    pthread_mutex_lock(&worker_lock);
+    int ok = 1;
+    if (!r->registered) {
+        if (n_served < MAX_SERVED) {
+            served[n_served++] = r;
+            r->registered = 1;
+        } else {
+            ok = 0;
+        }
     }
-    r->has_thread = 1;
-    r->generation = generation;
-    return 1;
+    if (ok && !atomic_load(&worker_running)) {
+        pthread_t thread;
+        pthread_attr_t attr;
+        pthread_attr_init(&attr);
+        pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+        if (pthread_create(&thread, &attr, rows_worker, NULL) == 0)
+            atomic_store(&worker_running, 1);
+        else
+            ok = 0;
+        pthread_attr_destroy(&attr);
+    }
+    pthread_mutex_unlock(&worker_lock);
+    if (!ok) r->threaded = 0;
+    return ok;
 }
 
 static void rows_dealloc(RowsObject *r) {
-    if (r->params != NULL) { /* initialised */
-        rows_after_fork(r);
-        rows_stop_thread(r);
-        pthread_mutex_destroy(&r->mutex);
-        pthread_cond_destroy(&r->wake);
+    if (r->registered) {
+        pthread_mutex_lock(&worker_lock);
+        for (int i = 0; i < n_served; i++)
+            if (served[i] == r) {
+                served[i] = served[--n_served];
+                break;
+            }
+        pthread_mutex_unlock(&worker_lock);
+        while (atomic_load(&r->state) == RUNNING) cpu_relax(); /* the worker's last job */
     }
     Py_XDECREF(r->params);
     Py_XDECREF(r->ints);
@@ -253,8 +276,6 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
     r->margin = margin;
     r->exp_floor = exp_floor;
     r->threaded = threaded;
-    pthread_mutex_init(&r->mutex, NULL);
-    pthread_cond_init(&r->wake, NULL);
     atomic_store(&r->state, IDLE);
     return 0;
 }
@@ -327,18 +348,20 @@ static PyObject *rows_start(RowsObject *r, PyObject *obj) {
         return NULL;
     }
     if (!rows_load(r, obj, q)) return NULL;
-    rows_after_fork(r);
     rows_settle(r, 0); /* drop an unused job; the buffers are a running one's until done */
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
     memcpy(r->q, q, (size_t)r->J * size);
     r->has_job = 1;
-    if (r->threaded && rows_ensure_thread(r)) {
-        atomic_fetch_add(&r->posted, 1);
+    if (r->threaded && rows_serve(r)) {
+        /* pending with its ticket before the count moves: a worker that sees the count
+         * move finds the job (the GIL orders the posts) */
+        atomic_store(&r->ticket, atomic_load(&posted) + 1);
         atomic_store(&r->state, PENDING);
-        if (atomic_load(&r->sleeping)) {
-            pthread_mutex_lock(&r->mutex);
-            pthread_cond_signal(&r->wake);
-            pthread_mutex_unlock(&r->mutex);
+        atomic_fetch_add(&posted, 1);
+        if (atomic_load(&worker_sleeping)) {
+            pthread_mutex_lock(&worker_lock);
+            pthread_cond_signal(&worker_wake);
+            pthread_mutex_unlock(&worker_lock);
         }
     } else {
         atomic_store(&r->state, PENDING); /* computed by rows() */
@@ -354,7 +377,6 @@ static PyObject *rows_rows(RowsObject *r, PyObject *obj) {
     }
     if (!rows_load(r, obj, q)) return NULL;
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
-    rows_after_fork(r);
     rows_settle(r, 1);
     if (!r->has_job || memcmp(r->q, q, (size_t)r->J * size) != 0) {
         memcpy(r->q, q, (size_t)r->J * size); /* not the started posture */
