@@ -93,28 +93,29 @@ class LearnedCollision(CollisionStrategy):
         self._exp_floor = math.exp(floor)
         self._rows_at = constraint_kernels()["rows_at"]
         self._columns: np.ndarray | None = None
+        self._nv = -1  # the IK velocity size the columns were made for
         self._native = None
 
     def _setup(self, ik, joints) -> None:
         # Velocity columns: the base's are zero (-1), then the 29 joints.
         self._columns = np.concatenate([np.full(ik.nv - len(joints), -1),
                                         np.arange(len(joints))])
+        self._nv = ik.nv
         packed = self.boundary.packed
         self._native = None if packed is None else native.rows(
             *packed, self._columns, self.margin, self._exp_floor, self.threaded)
 
     def prepare(self, ik, joints):
-        if self._columns is None or len(self._columns) != ik.nv:
+        if self._nv != ik.nv:
             self._setup(ik, joints)
         if self._native is not None:
             self._native.start(joints)
 
     def terms(self, ik, joints):
-        if self._columns is None or len(self._columns) != ik.nv:
+        if self._nv != ik.nv:
             self._setup(ik, joints)
         if self._native is not None:  # the rows started by prepare(), or computed now
-            C, d = self._native.rows(joints)
-            return CollisionTerms(C, d)
+            return CollisionTerms(*self._native.rows(joints))
         packed = self.boundary.packed
         if packed is not None:  # Gamma, gradient and rows in one compiled call
             C, d, _, finite = self._rows_at(joints, *packed, self._columns, self.margin,

@@ -223,16 +223,17 @@ class DifferentialIK:
         qf = self._q_full
         for it in range(self.iterations):
             qf[self._iq] = q
-            self.collision.prepare(self, q[7:])
+            joints = q[7:]
+            self.collision.prepare(self, joints)
             J, e = self._linearise(plan, qf)
-            terms = self.collision.terms(self, q[7:])
+            terms = self.collision.terms(self, joints)
             rows, errors, soft, weights = J, e, soft_rows, plan.soft_w
             if terms.soft_J is not None:  # soft collision rows (repulsion) join the tasks
                 rows, errors = np.vstack([J, terms.soft_J]), np.concatenate([e, terms.soft_e])
                 soft = np.concatenate([soft_rows, len(J) + np.arange(len(terms.soft_e))])
                 weights = np.concatenate([weights, terms.soft_w])
             H, g, A_eq, b_eq = self._qp_terms(
-                rows, errors, soft, weights, self.damping, hard_rows, q[7:], self._lower,
+                rows, errors, soft, weights, self.damping, hard_rows, joints, self._lower,
                 self._upper, self.max_step, lower, upper)
             res = self.solver.solve(H, g, A_eq, b_eq, terms.C, terms.d, lower, upper,
                                     context=None if it else "first")
