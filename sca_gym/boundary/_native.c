@@ -112,6 +112,26 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints) {
     return 1;
 }
 
+/* The dtype of packed weights (NPY_FLOAT32 or NPY_FLOAT64) when params and ints are
+ * contiguous arrays of compiled.pack's dtypes and sizes; 0 with TypeError otherwise. One
+ * check for every entry point that takes them (gamma, gamma_batch, Rows). */
+static int packed_weights(PyObject *params, PyObject *ints) {
+    if (!PyArray_Check(params) || !PyArray_Check(ints) ||
+        !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)params) ||
+        !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)ints)) {
+        PyErr_SetString(PyExc_TypeError, "params and ints must be contiguous arrays");
+        return 0;
+    }
+    PyArrayObject *p = (PyArrayObject *)params, *iv = (PyArrayObject *)ints;
+    const int type = PyArray_TYPE(p);
+    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(iv) != NPY_INT64 ||
+        PyArray_SIZE(iv) < 6) {
+        PyErr_SetString(PyExc_TypeError, "params must be float32 or float64, ints int64");
+        return 0;
+    }
+    return packing_matches(p, iv) ? type : 0;
+}
+
 /* The Python entry point, for callers outside numba: a numba dispatch and its boxing
  * cost ~2 us a call, this ~0.5 us.
  *   gamma(q, params, ints, grad) -> (gamma (K,), dGamma/dq (K, J) or None)
@@ -123,20 +143,10 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
         PyErr_SetString(PyExc_TypeError, "gamma(q, params, ints, grad) takes 4 arguments");
         return NULL;
     }
-    for (int i = 1; i < 3; i++)
-        if (!PyArray_Check(args[i]) || !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i])) {
-            PyErr_SetString(PyExc_TypeError, "params and ints must be contiguous arrays");
-            return NULL;
-        }
+    const int type = packed_weights(args[1], args[2]);
+    if (!type) return NULL;
     PyArrayObject *p = (PyArrayObject *)args[1], *ints = (PyArrayObject *)args[2];
-    const int type = PyArray_TYPE(p);
-    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(ints) != NPY_INT64 ||
-        PyArray_SIZE(ints) < 6) {
-        PyErr_SetString(PyExc_TypeError, "params must be float32 or float64, ints int64");
-        return NULL;
-    }
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
-    if (!packing_matches(p, ints)) return NULL;
     const int grad = PyObject_IsTrue(args[3]);
     if (grad < 0) return NULL;
     /* q as a contiguous array of the params' dtype: the same object when it is one */
@@ -197,19 +207,18 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
         PyErr_SetString(PyExc_TypeError, "gamma_batch(q, params, ints, out) takes 4 arguments");
         return NULL;
     }
-    for (int i = 0; i < 4; i++)
-        if (!PyArray_Check(args[i]) || !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i]) ||
-            PyArray_TYPE((PyArrayObject *)args[i]) != (i == 2 ? NPY_INT64 : NPY_FLOAT32)) {
+    const int type = packed_weights(args[1], args[2]);
+    if (!type) return NULL;
+    for (int i = 0; i < 4; i += 3)
+        if (type != NPY_FLOAT32 || !PyArray_Check(args[i]) ||
+            !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i]) ||
+            PyArray_TYPE((PyArrayObject *)args[i]) != NPY_FLOAT32) {
             PyErr_SetString(PyExc_TypeError, "gamma_batch takes contiguous float32 q, "
                                              "params and out, and int64 ints");
             return NULL;
         }
     PyArrayObject *q = (PyArrayObject *)args[0], *p = (PyArrayObject *)args[1],
                   *ints = (PyArrayObject *)args[2], *out = (PyArrayObject *)args[3];
-    if (PyArray_SIZE(ints) < 6 || !packing_matches(p, ints)) {
-        if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "ints is too short");
-        return NULL;
-    }
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
     if (iv[1] > MAX_WIDTH || iv[2] > MAX_WIDTH || iv[3] > MAX_WIDTH || iv[4] > MAX_WIDTH) {
         PyErr_SetString(PyExc_ValueError, "a layer is wider than MAX_WIDTH");

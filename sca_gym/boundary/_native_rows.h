@@ -220,21 +220,17 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
         PyErr_SetString(PyExc_TypeError, "Rows is initialised once");
         return -1;
     }
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "O!O!Oddp", names, &PyArray_Type, &params,
-                                     &PyArray_Type, &ints, &columns_obj, &margin, &exp_floor,
-                                     &threaded))
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOddp", names, &params, &ints,
+                                     &columns_obj, &margin, &exp_floor, &threaded))
         return -1;
+    const int type = packed_weights(params, ints);
+    if (!type) return -1;
     PyArrayObject *p = (PyArrayObject *)params, *iv_arr = (PyArrayObject *)ints;
-    const int type = PyArray_TYPE(p);
-    if ((type != NPY_FLOAT32 && type != NPY_FLOAT64) || PyArray_TYPE(iv_arr) != NPY_INT64 ||
-        !PyArray_IS_C_CONTIGUOUS(p) || !PyArray_IS_C_CONTIGUOUS(iv_arr) ||
-        PyArray_SIZE(iv_arr) < 6) {
-        PyErr_SetString(PyExc_TypeError,
-                        "params must be contiguous float32 or float64, ints contiguous int64");
+    const int64_t *iv = (const int64_t *)PyArray_DATA(iv_arr);
+    if (iv[5] > MAX_WIDTH) { /* start() and rows() read q into MAX_WIDTH-long buffers */
+        PyErr_SetString(PyExc_ValueError, "more joints than MAX_WIDTH");
         return -1;
     }
-    if (!packing_matches(p, iv_arr)) return -1;
-    const int64_t *iv = (const int64_t *)PyArray_DATA(iv_arr);
     PyArrayObject *cols = (PyArrayObject *)PyArray_FROM_OTF(
         columns_obj, NPY_INT64, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
     if (cols == NULL) return -1;
@@ -280,7 +276,6 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
     return 0;
 }
 
-/* q as a contiguous (J,) array of the weights' dtype (a new reference), or NULL. */
 /* q as J values of the weights' dtype into dst: straight from a 1-D float64 or float32
  * array (the IK's joints, a strided view), otherwise through numpy's conversion. 0 with
  * an exception set when q is not (J,). */
@@ -342,11 +337,7 @@ static void rows_settle(RowsObject *r, int compute) {
 }
 
 static PyObject *rows_start(RowsObject *r, PyObject *obj) {
-    double q[MAX_WIDTH]; /* room for J values of either dtype */
-    if (r->J > MAX_WIDTH) {
-        PyErr_SetString(PyExc_ValueError, "more joints than MAX_WIDTH");
-        return NULL;
-    }
+    double q[MAX_WIDTH]; /* J values of either dtype; J <= MAX_WIDTH (rows_init) */
     if (!rows_load(r, obj, q)) return NULL;
     rows_settle(r, 0); /* drop an unused job; the buffers are a running one's until done */
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
@@ -370,11 +361,7 @@ static PyObject *rows_start(RowsObject *r, PyObject *obj) {
 }
 
 static PyObject *rows_rows(RowsObject *r, PyObject *obj) {
-    double q[MAX_WIDTH];
-    if (r->J > MAX_WIDTH) {
-        PyErr_SetString(PyExc_ValueError, "more joints than MAX_WIDTH");
-        return NULL;
-    }
+    double q[MAX_WIDTH]; /* J <= MAX_WIDTH (rows_init) */
     if (!rows_load(r, obj, q)) return NULL;
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
     rows_settle(r, 1);
