@@ -261,12 +261,14 @@ def cmd_bench_mesh(args: argparse.Namespace) -> int:
 
 def cmd_bench_ik(args: argparse.Namespace) -> int:
     from .benchmarks.ik import run
+    from .ik.pickup import DAMPING
 
     box_range = pickup_range(args.box_range)
+    damping = DAMPING if args.damping is None else args.damping
     run(_robot(args), trials=args.trials, seed=args.seed, solver=args.solver,
         timing_trials=args.timing_trials, models=args.models, model_margin=args.margin,
-        gamma_margin=args.gamma_margin, box_range=box_range, out=args.out, plot=args.plot,
-        pictures=args.pictures, progress=not args.quiet)
+        gamma_margin=args.gamma_margin, box_range=box_range, damping=damping,
+        out=args.out, plot=args.plot, pictures=args.pictures, progress=not args.quiet)
     return 0
 
 
@@ -507,6 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="learned rows keep Gamma >= this instead of >= 0")
     p.add_argument("--box-range", type=float, nargs=6, metavar="M",
                    help="box centre range x_lo x_hi y_lo y_hi z_lo z_hi (m, ground frame)")
+    p.add_argument("--damping", type=float,
+                   help="IK damping R = damping * I (default 0.02; the paper's code: 0.05)")
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--plot", help="write a PNG chart here")
     p.add_argument("--pictures", help="folder for the posture pictures")

@@ -74,6 +74,7 @@ def test_bench_ik_reports_table_iii_with_pictures(tmp_path, capsys):
                  "--pictures", str(tmp_path / "pics")]) == 0
     report = json.loads(out.read_text())
     assert set(report["methods"]) == {"none-15", "learned-15", "jacobian-15", "jacobian-30"}
+    assert report["damping"] == 0.02
     for row in report["methods"].values():
         assert set(row["median_ms"]) == {"daqp", "osqp", "proxsuite"}
         assert row["median_ms_warm"] > 0

@@ -172,9 +172,10 @@ def standing(robot):
 
 def test_learned_sca_avoids_the_collisions_of_no_sca(robot, checker, boundary, standing):
     """On fixed boxes the plain IK self-collides; with the learned rows it does not, the
-    feet stay within 1 mm and every joint within its limits."""
-    plain = DifferentialIK(robot, NoCollision(), solver="daqp")
-    learned = DifferentialIK(robot, LearnedCollision(boundary), solver="daqp")
+    feet stay within 1 mm and every joint within its limits (the benchmark's damping)."""
+    plain = DifferentialIK(robot, NoCollision(), solver="daqp", damping=pickup.DAMPING)
+    learned = DifferentialIK(robot, LearnedCollision(boundary), solver="daqp",
+                             damping=pickup.DAMPING)
     for box in pickup.sample_boxes(3, seed=0):
         tasks = pickup.pickup_tasks(robot, standing, box)
         r_plain, r_learned = plain.solve(standing, tasks), learned.solve(standing, tasks)
@@ -266,6 +267,9 @@ def test_repulsion_baseline_pushes_closest_points_apart(robot, standing):
 
 
 def test_bad_configurations_are_refused(robot, standing):
+    for damping in (0.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="damping must be a positive number"):
+            DifferentialIK(robot, damping=damping)
     ik = DifferentialIK(robot)
     with pytest.raises(ValueError, match=r"\(36,\)"):
         ik.solve(standing[7:], [])

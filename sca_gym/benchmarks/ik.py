@@ -56,15 +56,15 @@ def _collided_links(checker: MeshChecker, joints: np.ndarray) -> list[str]:
 
 def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
         timing_trials: int = 50, models: str = "icub_v2_5", model_margin: str = "1cm",
-        gamma_margin: float = 0.0, box_range=pickup.BOX_RANGE, out: str | None = None,
-        plot: str | None = None, pictures: str | None = None, progress: bool = True
-        ) -> dict:
+        gamma_margin: float = 0.0, box_range=pickup.BOX_RANGE,
+        damping: float = pickup.DAMPING, out: str | None = None, plot: str | None = None,
+        pictures: str | None = None, progress: bool = True) -> dict:
     """Run the benchmark; returns the report (also written to ``out`` as JSON)."""
     boundary = Boundary.load(models, model_margin, robot=robot, backend="numba",
                              dtype=np.float32)  # LearnedCollision's default evaluator
     table = methods(robot, boundary, gamma_margin)
     solvers = [solver] + [s for s in SOLVERS if s != solver]
-    iks = {(m, s): DifferentialIK(robot, strategy, solver=s, iterations=it)
+    iks = {(m, s): DifferentialIK(robot, strategy, solver=s, damping=damping, iterations=it)
            for m, (strategy, it) in table.items() for s in solvers}
     checker = MeshChecker(robot)
     q0 = pickup.standing_configuration(robot)
@@ -93,6 +93,7 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
 
     report = {"benchmark": "ik pick-up (paper Table III)", "robot_model": robot.model_name,
               "trials": trials, "seed": seed, "box_range_m": [list(r) for r in box_range],
+              "damping": damping,
               "default_solver": solver, "timing_trials": min(timing_trials, trials),
               "models": f"{models}/nn-{model_margin}", "gamma_margin": gamma_margin,
               "contact_threshold_m": CONTACT, "machine": platform.processor() or

@@ -96,6 +96,9 @@ class DifferentialIK:
         self.model, self.data = self.kin.model, self.kin.model.createData()
         self.collision = collision or NoCollision()
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
+        if not (np.isfinite(damping) and damping > 0):
+            # R > 0 keeps the QP strictly convex: one optimum, and DAQP needs it
+            raise ValueError(f"damping must be a positive number, got {damping}")
         self.damping, self.iterations, self.tol = damping, iterations, tol
         self.max_step = np.inf if max_step is None else float(max_step)
         self._iq, self._iv = self.kin._iq, self.kin._iv
