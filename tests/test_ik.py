@@ -266,6 +266,31 @@ def test_repulsion_baseline_pushes_closest_points_apart(robot, standing):
     np.testing.assert_allclose(moved - point, J @ v, atol=1e-10)
 
 
+def test_repulsion_of_overlapping_hulls_acts_at_their_centres(robot, standing):
+    """Standing, the left upper arm's hull overlaps the chest's: FCL gives no closest
+    points (distance -1, both at the world origin), so the row asks the two hull
+    centres to separate, with the relative Jacobian of those centres."""
+    strategy = RepulsionCollision(robot)
+    ik = DifferentialIK(robot, strategy, solver="daqp")
+    ik.errors(standing, [])
+    terms = strategy.terms(ik, standing[7:])
+    assert strategy.last_distances[4] < 0
+    k = list(strategy.last_distances).index(4)
+    a, b = strategy._pairs[4]
+    names = [(strategy.links[i], strategy.links[j]) for i, j in zip(a, b, strict=True)]
+    link_a, link_b = next(p for p in names if set(p) == {"l_upper_arm", "chest"})
+    centre = {}
+    for link in (link_a, link_b):
+        pose = ik.frame_placement(link)
+        centre[link] = pose.act(strategy._center[strategy.links.index(link)])
+    J = (strategy._point_jacobian(ik, link_a, centre[link_a])
+         - strategy._point_jacobian(ik, link_b, centre[link_b]))
+    v = centre[link_a] - centre[link_b]
+    np.testing.assert_allclose(terms.soft_J[3 * k:3 * k + 3], J, atol=1e-12)
+    np.testing.assert_allclose(terms.soft_e[3 * k:3 * k + 3],
+                               strategy.scale * v / np.linalg.norm(v), atol=1e-12)
+
+
 def test_bad_configurations_are_refused(robot, standing):
     for damping in (0.0, -0.1, float("nan")):
         with pytest.raises(ValueError, match="damping must be a positive number"):

@@ -138,11 +138,15 @@ class RepulsionCollision(CollisionStrategy):
         scale: s, metres per iteration the closest points are asked to separate.
         weight: S, the task weight (same for the three rows of each submodel).
         activation: hulls farther apart than this (m) add no task.
+
+    Overlapping hulls (their meshes may still be apart: the chest's hull holds the
+    upper arms' at rest) have no closest points; their row pushes the hull centres
+    apart, with the centres' relative Jacobian.
     """
 
     name = "repulsion"
 
-    def __init__(self, robot, scale: float = 0.02, weight: float = 3.0,
+    def __init__(self, robot, scale: float = 0.02, weight: float = 10.0,
                  activation: float = NEAR) -> None:
         self.scale, self.weight, self.activation = scale, weight, activation
         geometry = load_link_geometry(robot)
@@ -195,8 +199,10 @@ class RepulsionCollision(CollisionStrategy):
             ia, ib, p1, p2 = best[1]
             v = p1 - p2
             if best[0] <= 1e-6 or np.linalg.norm(v) < 1e-9:
-                # Overlapping hulls: nearest points are meaningless; push centres apart.
-                v = centers[ia] - centers[ib]
+                # Overlapping hulls: FCL reports -1 and both points at the world origin;
+                # push the hulls' centres apart, at the centres.
+                p1, p2 = centers[ia], centers[ib]
+                v = p1 - p2
             v = v / max(np.linalg.norm(v), 1e-12)
             J_rel = (self._point_jacobian(ik, self.links[ia], p1)
                      - self._point_jacobian(ik, self.links[ib], p2))
