@@ -27,8 +27,8 @@ COM_HEIGHT = 0.53
 WEIGHTS = {"hand_position": 1.0, "hand_orientation": 1e-5, "feet": HARD,
            "com_xy": HARD, "com_z": 0.01, "trunk_orientation": 0.01}
 #: The benchmark's damping R = DAMPING * I. The paper's code used 0.05; on our model that
-#: leaves the no-SCA IK at d = 7.8 cm after 15 iterations (the paper: 6.56 cm) and both
-#: methods short of convergence. 0.02 gives 6.9 cm (README: the sweep over R).
+#: leaves the no-SCA IK at d = 7.9 cm after 15 iterations (the paper: 6.56 cm) and both
+#: methods short of convergence. 0.02 gives 7.0 cm (README: the sweep over R).
 DAMPING = 0.02
 HANDS = ("l_hand", "r_hand")
 FEET = ("l_sole", "r_sole")
