@@ -38,9 +38,7 @@ def main() -> None:
         ik = DifferentialIK(robot, strategy, solver=args.solver, damping=pickup.DAMPING)
         ik.solve(q0, tasks)  # first call compiles and warms the caches
         result = ik.solve(q0, tasks)
-        distances, pairs = checker.query(result.joints)
-        links = sorted({link for dist, pair in zip(distances, pairs, strict=True)
-                        if dist < CONTACT for link in pair})
+        links = checker.collided_links(result.joints, CONTACT)
         path = save_posture_png(os.path.join(args.out, f"{name}.png"), result.q, links,
                                 robot, f"{name} SCA, box {args.box} m")
         print(f"{name:8s} d = {100 * pickup.hand_error(result.errors):5.2f} cm  "

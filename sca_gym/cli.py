@@ -330,9 +330,7 @@ def cmd_render_posture(args: argparse.Namespace) -> int:
                              f"(joints) or 36 (floating base) comma-separated numbers; got "
                              f"{q.size} numbers")
     joints = robot.check_posture(q[-29:])
-    d, pairs = MeshChecker(robot).query(joints)
-    links = sorted({n for dist, p in zip(d, pairs, strict=True) if dist < args.threshold
-                    for n in p})
+    links = MeshChecker(robot).collided_links(joints, args.threshold)
     title = f"{args.posture[:40]}: " + (f"collided: {', '.join(links)}" if links
                                          else "collision-free")
     print(save_posture_png(args.out, q, links, robot, title))

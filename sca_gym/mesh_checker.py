@@ -250,6 +250,16 @@ class MeshChecker:
         hit = (d < threshold).any(axis=-1)
         return bool(hit) if d.ndim == 1 else hit
 
+    def collided_links(self, q: object, threshold: float = COLLIDED, clip: bool = False
+                       ) -> list[str]:
+        """Sorted names of the links in each submodel's closest pair where that pair is
+        closer than ``threshold`` (m), for one posture (29,): the links to draw red."""
+        d, pairs = self.query(q, clip=clip)
+        if d.ndim != 1:
+            raise ValueError("collided_links takes one posture (29,), got a batch")
+        return sorted({link for dist, pair in zip(d, pairs, strict=True) if dist < threshold
+                       for link in pair})
+
     def is_near(self, q: object, clip: bool = False) -> bool | np.ndarray:
         """True where any submodel is closer than the near threshold (5 cm)."""
         return self.in_collision(q, NEAR, clip)

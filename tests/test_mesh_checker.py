@@ -20,6 +20,10 @@ def test_zero_posture_collides_forearm_or_hand_with_hip(robot, checker):
     assert d[5] < COLLIDED  # submodel 6: right arm vs right leg
     arm, leg = pairs[1]
     assert arm in ("l_forearm", "l_wrist_1", "l_hand") and leg.startswith("l_hip")
+    links = checker.collided_links(q)
+    assert set(pairs[1]) | set(pairs[5]) <= set(links) and links == sorted(links)
+    with pytest.raises(ValueError, match="one posture"):
+        checker.collided_links(np.stack([q, q]))
 
 
 def test_relaxed_posture_is_free(robot, checker):
@@ -27,6 +31,7 @@ def test_relaxed_posture_is_free(robot, checker):
     assert not checker.in_collision(q)
     assert checker.distances(q).min() >= COLLIDED
     assert (checker.labels(q) != LABEL_COLLIDED).all()
+    assert checker.collided_links(q) == []
 
 
 def test_hands_through_each_other_collide_in_submodel_1_only(robot, checker):

@@ -48,12 +48,6 @@ def methods(robot: ICub, boundary: Boundary, margin: float = 0.0) -> dict:
             "jacobian-15": (repulsion, 15), "jacobian-30": (repulsion, 30)}
 
 
-def _collided_links(checker: MeshChecker, joints: np.ndarray) -> list[str]:
-    d, pairs = checker.query(joints)
-    return sorted({link for dist, pair in zip(d, pairs, strict=True) if dist < CONTACT
-                   for link in pair})
-
-
 def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
         timing_trials: int = 50, models: str = "icub_v2_5", model_margin: str = "1cm",
         gamma_margin: float = 0.0, box_range=pickup.BOX_RANGE,
@@ -119,7 +113,7 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
         try:
             paths = []
             for label, q in (("none", q_none), ("learned", q_learned)):
-                links = _collided_links(checker, q[7:])
+                links = checker.collided_links(q[7:], CONTACT)
                 title = (f"box {i} at {np.round(box, 3).tolist()} m: {label} SCA, "
                          + (f"collided: {', '.join(links)}" if links else "collision-free"))
                 path = os.path.join(pictures, f"ik_box{i}_{label}.png")
