@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import time
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
@@ -21,7 +22,11 @@ PRM_FAMILY = ("PRM", "PRMstar")
 
 @dataclass
 class PlanResult:
-    """Outcome of :func:`plan`: ``path`` (K, 29) rad or None, wall time, and counts."""
+    """Outcome of :func:`plan`: ``path`` (K, 29) rad or None, times and counts.
+
+    ``solve_time`` and ``simplification_time`` are OMPL's own figures (its benchmark
+    logs' ``time`` and ``simplification_time``); ``seconds`` is their sum, what the
+    caller waited for."""
 
     solved: bool
     path: np.ndarray | None
@@ -30,12 +35,13 @@ class PlanResult:
     length: float
     sampler_calls: int
     state_checks: int
+    solve_time: float = float("nan")
+    simplification_time: float = 0.0
 
 
-def make_planner(name: str, si, problem, validity, start, goal,
-                 sampler: GradientGuidedSampler | None):
+def make_planner(name: str, si, problem, validity, sampler: GradientGuidedSampler | None):
     if name in ("GuidedRRTConnect", "PyRRTConnect"):
-        return GuidedRRTConnect(si, problem, validity, sampler, start, goal, name=name)
+        return GuidedRRTConnect(si, problem, validity, sampler, name=name)
     if name not in PLANNERS:
         raise ValueError(f"unknown planner '{name}'; choose one of {PLANNERS}")
     if name == "PRMstar":
@@ -54,15 +60,35 @@ def plan(problem, start, goal, validity=None, planner: str = "RRTConnect",
         planner: a name of :data:`PLANNERS`. ``GuidedRRTConnect`` samples with the
             gradient-guided sampler, ``PyRRTConnect`` is the same planner sampling
             uniformly; for PRM/PRM*, ``guided`` installs the guided valid-state sampler.
-        time_limit: seconds.
+        time_limit: seconds of solving, > 0; ``math.inf`` solves until a solution is
+            found. Simplification gets at most ``min(1, time_limit)`` s more.
         simplify: shortcut the solution (OMPL's path simplifier).
         seed: seeds our samplers; OMPL's own generator is seeded once per process with
             :func:`seed_ompl`.
 
+    A start given as a posture (29,) is planned from as given: the joints the problem
+    does not plan are held where the start has them (for this query; ``problem.hold``
+    is unchanged afterwards), and a goal posture that holds them elsewhere is refused.
+
     Raises:
-        ValueError: the start or goal is in collision for ``validity`` (before planning).
+        ValueError: the start or goal is in collision for ``validity`` (before planning),
+            a bad ``time_limit``, or a start and goal that differ in held joints.
     """
+    if not isinstance(time_limit, int | float) or math.isnan(time_limit) or time_limit <= 0:
+        raise ValueError(f"time_limit must be a number of seconds > 0 (math.inf: until "
+                         f"solved); got {time_limit!r}")
     validity = validity or LearnedValidity(problem)
+    hold = problem.query_hold(start, goal)
+    saved, problem.hold = problem.hold, hold
+    try:
+        return _plan(problem, start, goal, validity, planner, float(time_limit), guided,
+                     simplify, seed)
+    finally:
+        problem.hold = saved
+
+
+def _plan(problem, start, goal, validity, planner, time_limit, guided, simplify, seed
+          ) -> PlanResult:
     x_start, x_goal = problem.check_query(validity, start, goal)
     ss = problem.simple_setup(validity)
     si = ss.getSpaceInformation()
@@ -76,21 +102,28 @@ def plan(problem, start, goal, validity=None, planner: str = "RRTConnect",
         problem._keep.append(allocator)
         si.setValidStateSamplerAllocator(allocator)
     ss.setStartAndGoalStates(problem.to_state(x_start), problem.to_state(x_goal))
-    pl = make_planner(planner, si, problem, validity, x_start, x_goal, sampler)
+    pl = make_planner(planner, si, problem, validity, sampler)
     problem._keep.append(pl)
     ss.setPlanner(pl)
     checks0 = validity.checks
-    t = time.perf_counter()
-    ss.solve(time_limit)
+    if math.isinf(time_limit):
+        ptc = ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition())
+        problem._keep.append(ptc)
+        ss.solve(ptc)
+    else:
+        ss.solve(time_limit)
+    solve_time = ss.getLastPlanComputationTime()
     solved = bool(ss.haveExactSolutionPath())
+    simplification_time = 0.0
     if solved and simplify:
         ss.simplifySolution(min(1.0, time_limit))
-    seconds = time.perf_counter() - t
+        simplification_time = ss.getLastSimplificationTime()
     path = problem.path_array(ss.getSolutionPath()) if solved else None
-    return PlanResult(solved, path, seconds, planner,
+    return PlanResult(solved, path, solve_time + simplification_time, planner,
                       float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
                       if solved else float("nan"),
-                      sampler.calls if sampler else 0, validity.checks - checks0)
+                      sampler.calls if sampler else 0, validity.checks - checks0,
+                      solve_time, simplification_time)
 
 
 _SEEDED: list[int] = []

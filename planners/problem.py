@@ -6,9 +6,10 @@ A :class:`JointSpaceProblem` is a ``RealVectorStateSpace`` over the planned join
 :class:`~sca_gym.planners.validity.Checker` (learned Gamma or exact meshes).
 
 OMPL 2.0.1 nanobind quirks this module works around (see the project notes):
-states from ``space.allocState()`` are never freed by hand, ``pdef.getStartState`` /
-``getGoal().getState()`` are never touched from Python (the wrappers can free the
-problem's own states), and every OMPL object handed to C++ is kept referenced here.
+states from ``space.allocState()`` are never freed by hand, ``pdef.getStartState`` is
+never touched from Python (its wrapper frees the problem's own state: a crash at exit;
+planners read the query through ``getPlannerInputStates()``), and every OMPL object
+handed to C++ is kept referenced here.
 """
 
 from __future__ import annotations
@@ -129,6 +130,26 @@ class JointSpaceProblem:
         si.setStateValidityCheckingResolution(self.resolution)
         self._keep += [ss, svc, mv]
         return ss
+
+    def query_hold(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The held posture (29,) of a query: the start's joints that are not planned
+        when the start is a posture (29,), else :attr:`hold`; ValueError when the goal is
+        a posture whose held joints differ from the start's."""
+        held = np.setdiff1d(np.arange(29), self.joints)
+        hold = self.hold.copy()
+        given = [np.asarray(q, dtype=float) for q in (start, goal)]
+        if given[0].shape == (29,):
+            hold[held] = given[0][held]
+        if given[1].shape == (29,):
+            diff = held[np.abs(given[1][held] - hold[held]) > 1e-9]
+            if diff.size:
+                j = int(diff[0])
+                raise ValueError(
+                    f"the goal holds {self.robot.joint_names[j]} at {given[1][j]:.4f} rad "
+                    f"but the start at {hold[j]:.4f}: a {self.preset} problem does not "
+                    f"plan the {diff.size} joint(s) where they differ; plan them too "
+                    "(a larger preset or joint list) or give both the same values")
+        return self.robot.check_posture(hold)
 
     def check_query(self, validity, start: np.ndarray, goal: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:

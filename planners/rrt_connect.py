@@ -9,6 +9,11 @@ connect the other tree to the new node; swap trees each iteration. Samples come 
 :class:`~sca_gym.planners.sampling.GradientGuidedSampler` (guided or uniform), motions
 are checked with the problem's validity (``segment_valid``), and the solution is
 handed to the problem definition as an ``og.PathGeometric``.
+
+Start and goal come from the problem definition, as in every OMPL planner: the start
+states through ``getPlannerInputStates().nextStart()`` and the goal through
+``nextGoal`` (a ``GoalState`` or any sampleable goal region), so a user-built
+``SimpleSetup`` or ``ompl.tools.Benchmark`` plans its own query.
 """
 
 from __future__ import annotations
@@ -52,20 +57,18 @@ class GuidedRRTConnect(ob.Planner):
         problem: the :class:`~sca_gym.planners.problem.JointSpaceProblem`.
         validity: its validity (learned or mesh) for states and motions.
         sampler: a :class:`~sca_gym.planners.sampling.GradientGuidedSampler`.
-        start, goal: planned-joint vectors (the query; OMPL's own start/goal states are
-            not read from Python, see :mod:`sca_gym.planners.problem`).
         range: longest extension (rad); default 0.2 x the space's maximum extent, as
             OMPL's RRTConnect.
     """
 
-    def __init__(self, si, problem, validity, sampler, start, goal,
-                 range: float | None = None, name: str | None = None) -> None:
+    def __init__(self, si, problem, validity, sampler, range: float | None = None,
+                 name: str | None = None) -> None:
         super().__init__(si, name or ("GuidedRRTConnect" if sampler.guided
                                       else "PyRRTConnect"))
         self.problem, self.validity, self.sampler = problem, validity, sampler
-        self.start, self.goal = np.asarray(start, float), np.asarray(goal, float)
         self.range = range or 0.2 * problem.max_extent
         self.iterations = 0
+        self.start: np.ndarray | None = None  # read from the problem definition
         self.solution: np.ndarray | None = None
         self._keep: list = []
 
@@ -80,9 +83,24 @@ class GuidedRRTConnect(ob.Planner):
             return "trapped", -1
         return ("reached" if reached else "advanced"), tree.add(new, near)
 
+    def _query(self, ptc) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The first valid start and goal of the problem definition (goal regions
+        sampled), or None for the one that is missing."""
+        pis = self.getPlannerInputStates()
+        pis.restart()  # each solve plans the whole query anew
+        start = pis.nextStart()
+        start = None if start is None else self.problem.to_array(start)
+        goal = pis.nextGoal(ptc)
+        return start, None if goal is None else self.problem.to_array(goal)
+
     def solve(self, ptc) -> ob.PlannerStatus:
-        trees = [_Tree(self.start), _Tree(self.goal)]
         self.solution = None
+        self.start, goal = self._query(ptc)
+        if self.start is None:
+            return ob.PlannerStatus(ob.PlannerStatus.INVALID_START)
+        if goal is None:
+            return ob.PlannerStatus(ob.PlannerStatus.INVALID_GOAL)
+        trees = [_Tree(self.start), _Tree(goal)]
         while not ptc():
             self.iterations += 1
             a, b = trees[0], trees[1]

@@ -1,11 +1,14 @@
 """OMPL plugin: problems, checkers, certified motions, guided sampling, verification."""
 
+import math
+
 import numpy as np
 import pytest
 from sca_gym.planners import (
     PRESETS,
     BoxLipschitz,
     GradientGuidedSampler,
+    GuidedRRTConnect,
     JointSpaceProblem,
     LearnedValidity,
     MeshValidity,
@@ -13,8 +16,10 @@ from sca_gym.planners import (
     plan,
     verify_path,
 )
+from sca_gym.planners.queries import load_queries
 
 from sca_gym.postures import posture
+from sca_gym.silence import silenced
 
 
 @pytest.fixture(scope="module")
@@ -64,12 +69,80 @@ def test_a_goal_in_collision_is_refused_before_planning(robot, arms, learned):
         plan(arms, bad, posture("home", robot), learned)
 
 
-def test_gradient_guided_samples_reach_rrtconnect_and_prm(robot, arms, learned):
-    start, goal = _easy_query(robot)
+def _blocked_query():
+    """A committed arms query whose straight line collides: no planner can solve it
+    without samples (an easy query lets PRM connect start and goal directly, with or
+    without a sampler call depending on its threads' timing)."""
+    query = next(q for q in load_queries()["queries"] if q["name"] == "arms-1")
+    assert query["straight_line_blocked"] > 0.1
+    return np.array(query["start"]), np.array(query["goal"])
+
+
+def test_gradient_guided_samples_reach_rrtconnect_and_prm(arms, learned):
+    start, goal = _blocked_query()
     for planner in ("GuidedRRTConnect", "PRM"):
         result = plan(arms, start, goal, learned, planner=planner, guided=True,
-                      time_limit=5.0, seed=1)
+                      time_limit=math.inf, seed=1)
         assert result.solved and result.sampler_calls > 0, planner
+        assert len(result.path) > 2  # the straight line is blocked
+
+
+def test_guided_rrtconnect_plans_the_query_of_a_user_built_simple_setup(robot, arms,
+                                                                         learned):
+    """The planner reads start and goal from OMPL's ProblemDefinition, as OMPL's own
+    planners do, here in a user's SimpleSetup and in ompl.tools.Benchmark."""
+    from ompl import tools as ot
+
+    start, goal = (arms.reduce(q) for q in _easy_query(robot))
+    other = goal.copy()
+    other[arms.names.index("r_elbow")] += 0.3
+    assert learned.valid(other)
+    ss = arms.simple_setup(learned)
+    si = ss.getSpaceInformation()
+    sampler = GradientGuidedSampler(learned, seed=0)
+    planner = GuidedRRTConnect(si, arms, learned, sampler)
+    ss.setPlanner(planner)
+    for target in (goal, other):
+        ss.setStartAndGoalStates(arms.to_state(start), arms.to_state(target))
+        assert ss.solve(5.0) and ss.haveExactSolutionPath()
+        path = arms.path_array(ss.getSolutionPath())
+        np.testing.assert_allclose(arms.reduce(path[0]), start, atol=1e-12)
+        np.testing.assert_allclose(arms.reduce(path[-1]), target, atol=1e-12)
+    bench = ot.Benchmark(ss, "user")
+    bench.addPlanner(planner)
+    arms._keep += [ss, planner, bench]
+    with silenced():
+        bench.benchmark(ot.Request(5.0, 4096.0, 2, 0.05, False, False, False))
+    ends = ss.getProblemDefinition().getSolutionPath()
+    np.testing.assert_allclose(arms.to_array(ends.getState(ends.getStateCount() - 1)),
+                               other, atol=1e-12)
+
+
+def test_plan_validates_the_time_limit(robot, arms, learned):
+    start, goal = _easy_query(robot)
+    for bad in (0, -1.0, float("nan"), "5"):
+        with pytest.raises(ValueError, match="time_limit"):
+            plan(arms, start, goal, learned, time_limit=bad)
+    result = plan(arms, start, goal, learned, time_limit=math.inf)
+    assert result.solved
+    assert result.seconds == pytest.approx(result.solve_time
+                                           + result.simplification_time)
+    assert 0 < result.solve_time and 0 <= result.simplification_time
+
+
+def test_plan_holds_the_unplanned_joints_where_the_start_has_them(robot, arms, learned,
+                                                                 checker):
+    start, goal = _easy_query(robot)
+    torso = robot.index("torso_pitch")
+    start[torso] = goal[torso] = 0.3
+    result = plan(arms, start, goal, learned, time_limit=5.0)
+    assert result.solved
+    np.testing.assert_allclose(result.path[:, torso], 0.3)
+    np.testing.assert_allclose(result.path[0], start, atol=1e-9)
+    assert arms.hold[torso] == 0.0  # the problem's own hold is left as it was
+    goal[torso] = 0.1
+    with pytest.raises(ValueError, match="goal holds torso_pitch at 0.1000 rad but the start"):
+        plan(arms, start, goal, learned)
 
 
 def test_guided_sampler_pushes_collided_samples_just_past_the_boundary(learned):

@@ -64,7 +64,7 @@ def _run_config(problem, validity, planners, query, runs, time_limit, guided, se
             sampler = GradientGuidedSampler(_learned(validity, problem),
                                             guided=name == "GuidedRRTConnect", seed=seed)
             samplers[name] = sampler
-        planner = make_planner(name, si, problem, validity, start, goal, sampler)
+        planner = make_planner(name, si, problem, validity, sampler)
         problem._keep.append(planner)
         bench.addPlanner(planner)
     records: list[dict] = []
