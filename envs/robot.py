@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sca_gym.checks import check_number
 from sca_gym.joints import JOINT_GROUPS
 from sca_gym.postures import posture
 from sca_gym.robot import ICub
@@ -40,7 +41,7 @@ class ICubUpperBody:
         names = [j for g in groups for j in JOINT_GROUPS[g]]
         self.active_joints = np.array(self.model.index(names), dtype=int)
         self.active_names = tuple(names)
-        self.max_step = float(max_step)
+        self.max_step = check_number("max_step", max_step, positive=True)
         self.lower = self.model.lower[self.active_joints]
         self.upper = self.model.upper[self.active_joints]
         self.start = posture(start, self.model)

@@ -20,6 +20,7 @@ import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
+from sca_gym.checks import check_number
 from sca_gym.joints import JOINT_GROUPS
 from sca_gym.postures import posture
 from sca_gym.robot import ICub
@@ -54,6 +55,9 @@ class JointSpaceProblem:
             names = [j for g in PRESETS[joints] for j in JOINT_GROUPS[g]]
         else:
             self.preset, names = "custom", list(joints)
+            if not names or len(set(names)) != len(names):
+                raise ValueError(f"joints must be distinct joint names, at least one; got "
+                                 f"{names}")
         self.joints = np.array(sorted(self.robot.index(names)), dtype=int)
         self.names = tuple(self.robot.joint_names[i] for i in self.joints)
         self.hold = (posture("home", self.robot) if hold is None
@@ -67,7 +71,10 @@ class JointSpaceProblem:
             bounds.setLow(i, float(self.lower[i]))
             bounds.setHigh(i, float(self.upper[i]))
         self.space.setBounds(bounds)
-        self.resolution = resolution
+        self.resolution = check_number("resolution", resolution, positive=True)
+        if self.resolution >= 1:
+            raise ValueError(f"resolution is a fraction of the space's extent, < 1; got "
+                             f"{resolution!r}")
         self._keep: list = []  # OMPL objects owned by C++ must outlive it
 
     # -- conversions ------------------------------------------------------------------------

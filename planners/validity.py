@@ -19,6 +19,7 @@ import numpy as np
 from ompl import base as ob
 
 from sca_gym.boundary import Boundary
+from sca_gym.checks import check_number
 from sca_gym.labels import COLLIDED
 from sca_gym.mesh_checker import MeshChecker
 
@@ -39,7 +40,7 @@ class LearnedValidity:
                  margin: float = DEFAULT_MARGIN) -> None:
         self.problem = problem
         self.boundary = boundary or Boundary.load(robot=problem.robot, backend="numba")
-        self.margin = float(margin)
+        self.margin = check_number("margin", margin)
         self.rows = np.array(problem.submodels()) - 1
         self.checks = 0
         self.certifier = SegmentCertifier(self)
@@ -85,7 +86,8 @@ class MeshValidity:
                  threshold: float = COLLIDED) -> None:
         self.problem = problem
         self.checker = checker or MeshChecker(problem.robot)
-        self.threshold = float(threshold)
+        self.threshold = check_number("threshold", threshold, positive=True)
+        self.checker.check_levels((self.threshold, self.threshold))
         self._submodels = problem.submodels()
         self.checks = 0
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sca_gym.checks import check_number
 from sca_gym.mesh_checker import MeshChecker
 
 CONTACT = 1e-6  # m: FCL reports 0 for touching or interpenetrating meshes
@@ -48,10 +49,14 @@ def densify(path: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray
 
 def verify_path(path: np.ndarray, checker: MeshChecker, resolution: float = 0.01,
                 submodels=None, threshold: float = CONTACT) -> Verification:
-    """Re-check ``path`` (K, 29) with exact meshes every ``resolution`` rad."""
+    """Re-check ``path`` (K, 29) with exact meshes every ``resolution`` rad; ValueError
+    for a path that is not finite postures within the limits, or a resolution that is
+    not > 0."""
     path = np.asarray(path, dtype=float)
     if path.ndim != 2 or path.shape[1] != 29 or len(path) < 1:
         raise ValueError(f"path must be (K, 29) postures in radians, got {path.shape}")
+    checker.robot.check_posture(path)  # names a NaN, an inf or a joint out of its limits
+    resolution = check_number("resolution", resolution, positive=True)
     points, segment = densify(path, resolution)
     for n, (q, i) in enumerate(zip(points, segment, strict=True)):
         d, pairs = checker.query(q, submodels, levels=(threshold, threshold))

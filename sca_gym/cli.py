@@ -106,6 +106,16 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_stamp_weights(args: argparse.Namespace) -> int:
+    from .learning.model import stamp_weights
+
+    changed = stamp_weights(args.folder)
+    for path in changed:
+        print(f"stamped {path}")
+    print(f"{len(changed)} card(s) stamped in {args.folder}")
+    return 0
+
+
 def cmd_pack(args: argparse.Namespace) -> int:
     from .dataset import load_dataset, pack_dataset
 
@@ -450,6 +460,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "rejected on the uniform held-out sets")
     p.add_argument("--margin", default="1cm")
     p.set_defaults(func=cmd_models)
+
+    p = sub.add_parser("stamp-weights", help="add the weights' SHA-256 to model cards that "
+                       "lack one (only for weights known to be the cards' own)")
+    p.add_argument("folder", help="model folder (smNN.npz + smNN.json)")
+    p.set_defaults(func=cmd_stamp_weights)
 
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
     p.add_argument("dataset", help="dataset folder")

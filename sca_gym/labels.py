@@ -19,7 +19,11 @@ LABEL_NAMES = ("collided", "near", "free")
 
 def classify(distance: np.ndarray | float, collided: float = COLLIDED,
              near: float = NEAR) -> np.ndarray:
-    """Label codes (0 collided, 1 near, 2 free) of minimum distances in metres."""
+    """Label codes (0 collided, 1 near, 2 free) of minimum distances in metres;
+    ValueError unless ``0 < collided <= near``, both finite."""
+    if not (0 < collided <= near < np.inf):
+        raise ValueError(f"label thresholds must satisfy 0 < collided <= near (m, finite), "
+                         f"got collided={collided!r}, near={near!r}")
     d = np.asarray(distance)
     return np.where(d < collided, LABEL_COLLIDED,
                     np.where(d < near, LABEL_NEAR, LABEL_FREE)).astype(np.int8)

@@ -21,16 +21,22 @@ distances of a whole-body label are saved that way, with the labels unchanged.
 ``cutoff=math.inf`` gives exact distances everywhere; ``cascade=False`` computes every
 pair's mesh distance (the brute-force reference). Overlapping meshes report 0: FCL gives
 no penetration depth for triangle meshes.
+
+Threads: one checker may be shared; its FCL scene holds one posture at a time, so its
+queries take turns under a lock (FCL holds the GIL anyway: for parallel checking, use
+one checker per process, as the dataset generators do).
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+import threading
 from collections.abc import Iterable
 
 import numpy as np
 
+from .checks import check_number
 from .collision_pairs import load_pairs
 from .labels import COLLIDED, NEAR, classify
 from .pair_bounds import load_tables
@@ -65,7 +71,9 @@ class MeshChecker:
             self.robot, tables if isinstance(tables, str) else None)
         self.scene = CollisionScene(self.robot)
         self.cascade = cascade
-        self.cutoff = cutoff if cascade else math.inf
+        self.cutoff = (check_number("cutoff", cutoff, positive=True, allow_inf=True)
+                       if cascade else math.inf)
+        self._lock = threading.Lock()  # the scene holds one posture at a time
         index = self.scene.index
         self._pairs = {k: (np.array([index[a] for a, _ in p], dtype=int),
                            np.array([index[b] for _, b in p], dtype=int))
@@ -113,8 +121,8 @@ class MeshChecker:
         if submodels is None:
             return list(self.submodels)
         chosen = list(submodels)
-        unknown = [k for k in chosen if not isinstance(k, int | np.integer)
-                   or k not in self._pairs]
+        unknown = [k for k in chosen if isinstance(k, bool | np.bool_)
+                   or not isinstance(k, int | np.integer) or k not in self._pairs]
         if unknown:
             raise ValueError(f"unknown submodels {unknown}; use numbers 1 to 10")
         return [int(k) for k in chosen]
@@ -196,6 +204,11 @@ class MeshChecker:
 
     def _query(self, q: np.ndarray, chosen: list[int],
                levels: tuple[float, float] | None = None) -> tuple[np.ndarray, list]:
+        with self._lock:
+            return self._query_locked(q, chosen, levels)
+
+    def _query_locked(self, q: np.ndarray, chosen: list[int],
+                      levels: tuple[float, float] | None) -> tuple[np.ndarray, list]:
         self.scene.set_posture(q)
         spheres = self.scene.lower_bounds(self._all_a, self._all_b) if self.cascade else None
         dist, pairs = np.empty(len(chosen)), []
@@ -216,14 +229,30 @@ class MeshChecker:
         of each distance (below collided, below near, or not) is then guaranteed."""
         q = self.robot.check_posture(q, clip)
         chosen = self._select(submodels)
-        if levels is not None and not self.cascade:
-            levels = None
-        if levels is not None and max(levels) > self.cutoff:
-            raise ValueError(f"label thresholds {levels} exceed the cutoff={self.cutoff}")
+        if levels is not None:
+            self.check_levels(levels)
+            if not self.cascade:
+                levels = None
         if q.ndim == 1:
             return self._query(q, chosen, levels)
         results = [self._query(row, chosen, levels) for row in q]
         return np.array([r[0] for r in results]), [r[1] for r in results]
+
+    def check_levels(self, levels: tuple[float, float]) -> None:
+        """ValueError unless ``levels = (collided, near)`` are finite with
+        ``0 < collided <= near <= cutoff`` (above the cutoff, distances are bounds)."""
+        if len(levels) != 2:
+            raise ValueError(f"label thresholds must be (collided, near), got {levels}")
+        collided, near = (check_number(n, v, positive=True)
+                          for n, v in zip(("collided threshold", "near threshold"), levels,
+                                          strict=True))
+        if collided > near:
+            raise ValueError(f"label thresholds out of order: collided {collided} m > "
+                             f"near {near} m")
+        if near > self.cutoff:
+            raise ValueError(f"label thresholds {tuple(levels)} exceed the cutoff="
+                             f"{self.cutoff} m, above which distances are lower bounds; "
+                             "build MeshChecker(cutoff=...) higher")
 
     def distances(self, q: object, submodels: Iterable[int] | None = None,
                   clip: bool = False) -> np.ndarray:
@@ -253,7 +282,10 @@ class MeshChecker:
     def collided_links(self, q: object, threshold: float = COLLIDED, clip: bool = False
                        ) -> list[str]:
         """Sorted names of the links in each submodel's closest pair where that pair is
-        closer than ``threshold`` (m), for one posture (29,): the links to draw red."""
+        closer than ``threshold`` (m), for one posture (29,): the links to draw red.
+        ``threshold`` must not exceed ``cutoff``: above it the pairs are those of lower
+        bounds, not the closest ones."""
+        self.check_levels((threshold, threshold))
         d, pairs = self.query(q, clip=clip)
         if d.ndim != 1:
             raise ValueError("collided_links takes one posture (29,), got a batch")

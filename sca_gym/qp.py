@@ -20,7 +20,10 @@ values but the same shapes, so each back end keeps its workspace between calls:
 * ``"proxsuite"``: ProxQP's dense back end, warm-started.
 
 A failed or infeasible solve returns ``QPResult(x=None, ok=False, status=...)``; callers
-decide the fallback (the IK and the filter keep the posture: ``dq = 0``).
+decide the fallback (the IK and the filter keep the posture: ``dq = 0``). A constraint
+row ``C_i, d_i`` that is not finite is a ValueError before any solver sees it: solvers
+treat a NaN row as satisfied, so it would be a constraint silently dropped (a NaN
+Gamma from a broken model would let every step through).
 """
 
 from __future__ import annotations
@@ -64,6 +67,17 @@ def _kernels() -> dict:
     global _KERNELS
     if _KERNELS is None:
         import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def nonfinite_row(C, d):  # pragma: no cover - compiled
+            """The first row i of ``C x <= d`` with a NaN or inf, or -1."""
+            for i in range(len(d)):
+                if not np.isfinite(d[i]):
+                    return i
+                for j in range(C.shape[1]):
+                    if not np.isfinite(C[i, j]):
+                        return i
+            return -1
 
         @numba.njit(cache=True, nogil=True)
         def implied(C, d, lower, upper):  # pragma: no cover - compiled
@@ -162,7 +176,7 @@ def _kernels() -> dict:
                                            working)
             return candidate, use, A, bu, bl, sense
 
-        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays,
+        _KERNELS = {"implied": implied, "nonfinite_row": nonfinite_row, "daqp_arrays": daqp_arrays,
                     "first_round": first_round, "check": check, "bound_sense": bound_sense}
     return _KERNELS
 
@@ -178,7 +192,18 @@ class QPSolver:
 
     def solve(self, H: np.ndarray, g: np.ndarray, A_eq: np.ndarray, b_eq: np.ndarray,
               C: np.ndarray, d: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-              context: str | None = None) -> QPResult:  # pragma: no cover
+              context: str | None = None) -> QPResult:
+        """Solve; ValueError when a row of ``C x <= d`` is not finite."""
+        C = np.asarray(C, dtype=float).reshape(-1, len(g))
+        d = np.asarray(d, dtype=float)
+        bad = _kernels()["nonfinite_row"](C, d) if len(d) else -1
+        if bad >= 0:
+            raise ValueError(f"QP constraint row {bad} is not finite (C {C[bad].tolist()[:4]}"
+                             f"..., d {d[bad]}): Gamma or its gradient is NaN or inf; check "
+                             "the model's weights and the margin")
+        return self._solve(H, g, A_eq, b_eq, C, d, lower, upper, context)
+
+    def _solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context):  # pragma: no cover
         raise NotImplementedError
 
 
@@ -224,7 +249,7 @@ class DAQPSolver(QPSolver):
         self._warm: dict[str | None, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.rounds = 0  #: DAQP solves in the last call (1 when the working set was right)
 
-    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
+    def _solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
         n = len(g)
         A_eq = np.asarray(A_eq, dtype=float).reshape(-1, n)
         b_eq = np.asarray(b_eq, dtype=float)
@@ -247,7 +272,8 @@ class DAQPSolver(QPSolver):
             if flag != 1 or not finite:
                 self._warm.pop(context, None)
                 self._warm.pop(None, None)
-                return QPResult(None, False, f"daqp exitflag {flag}")
+                return QPResult(None, False, _daqp_failure(flag) if flag != 1 else
+                                "daqp returned a non-finite solution")
             if not added:
                 break
             A, bu, bl, sense = self._arrays(A_eq, b_eq, C, d, lower, upper, use,
@@ -255,6 +281,16 @@ class DAQPSolver(QPSolver):
         # the rows and bounds active at this optimum: the next warm start
         self._warm[None] = self._warm[context] = (active, x, self._bound_sense(info["lam"], n))
         return QPResult(np.asarray(x), True, "solved")
+
+
+#: DAQP's exit flags (daqp/include/constants.h) other than 1 (solved) and 2 (soft)
+_DAQP_FLAGS = {-1: "infeasible", -2: "cycling detected", -3: "unbounded",
+               -4: "iteration limit reached", -5: "non-convex problem",
+               -6: "overdetermined initial active set"}
+
+
+def _daqp_failure(flag: int) -> str:
+    return f"daqp {_DAQP_FLAGS.get(int(flag), 'failed')} (exitflag {flag})"
 
 
 class OSQPSolver(QPSolver):
@@ -274,7 +310,7 @@ class OSQPSolver(QPSolver):
     def _stack(self, A_eq, C, n):
         return np.vstack([A_eq, C, np.eye(n)])
 
-    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
+    def _solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
         n = H.shape[0]
         A = self._stack(A_eq, C, n)
         lo = np.concatenate([b_eq, np.full(C.shape[0], -np.inf), lower])
@@ -329,7 +365,7 @@ class ProxsuiteSolver(QPSolver):
                       lo, hi)
         self._shape = shape
 
-    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
+    def _solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
         n, m_eq, m_in = H.shape[0], A_eq.shape[0], C.shape[0]
         C_all = np.vstack([C, np.eye(n)])
         lo = np.concatenate([np.full(m_in, -1e20), lower])

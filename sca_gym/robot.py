@@ -165,8 +165,14 @@ class ICub:
         return len(self.joint_names)
 
     def index(self, names: str | tuple[str, ...] | list[str]) -> np.ndarray | int:
-        """Index (or indices) of joints in :attr:`joint_names`."""
-        if isinstance(names, str):
+        """Index (or indices) of joints in :attr:`joint_names`; ValueError naming a joint
+        this robot does not have."""
+        single = isinstance(names, str)
+        unknown = [n for n in ([names] if single else names) if n not in self.joint_names]
+        if unknown:
+            raise ValueError(f"unknown joint(s) {unknown}; the {self.n_joints} joints are "
+                             f"{', '.join(self.joint_names)}")
+        if single:
             return self.joint_names.index(names)
         return np.array([self.joint_names.index(n) for n in names], dtype=int)
 

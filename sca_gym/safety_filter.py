@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from .boundary import Boundary
-from .checks import check_action
+from .checks import check_action, check_number
 from .constraints import FLOOR
 from .qp import QPSolver, make_solver
 
@@ -63,10 +63,10 @@ class SafetyFilter(gym.ActionWrapper):
                                 f"posture it filters); {type(base).__name__} has none")
         self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
-        self.margin = float(margin)
+        self.margin = check_number("margin", margin)
         self.skip_inactive = skip_inactive
-        self._joints = np.asarray(base.active_joints)
         robot = self.boundary.robot
+        self._joints = _active_joints(base.active_joints, robot.n_joints)
         self._lower, self._upper = robot.lower[self._joints], robot.upper[self._joints]
         n = len(self._joints)
         self._H = 2.0 * np.eye(n)
@@ -76,11 +76,15 @@ class SafetyFilter(gym.ActionWrapper):
     def action(self, action):
         shape = self.action_space.shape
         a = action
-        if type(a) is not np.ndarray or a.shape != shape or a.dtype.kind != "f":
-            a = check_action(action, shape)  # lists, ints, wrong shapes: checked here
+        if type(a) is not np.ndarray or a.shape != shape or a.dtype.char not in "fd":
+            a = check_action(action, shape)  # lists, ints, float16, wrong shapes: here
         base = self.env.unwrapped
         scale = float(base.action_scale)
         q = base.posture()
+        if type(q) is not np.ndarray or q.shape != _POSTURE or q.dtype != np.float64:
+            q = _posture(q)  # the compiled step reads q[joints] unchecked
+        if not 0.0 < scale < math.inf:
+            raise ValueError(f"the env's action_scale is {scale}; it must be > 0 and finite")
         act = np.empty(shape, self.action_space.dtype)  # filled in when no QP is needed
         args = (self._joints, self._lower, self._upper, scale, self.margin, _EXP_FLOOR, act)
         packed = self.boundary.packed
@@ -118,6 +122,29 @@ class SafetyFilter(gym.ActionWrapper):
 
 
 _EXP_FLOOR = math.exp(FLOOR)  # the rows' floor, collision_rows' default
+_POSTURE = (29,)
+
+
+def _posture(q) -> np.ndarray:
+    """The env's posture as the float64 (29,) array the compiled step indexes."""
+    arr = np.asarray(q)
+    if arr.shape != _POSTURE or arr.dtype.kind not in "fiu":
+        raise ValueError(f"env.unwrapped.posture() must return the 29 joint angles (29,) "
+                         f"in radians, got shape {arr.shape} dtype {arr.dtype}; a floating-"
+                         "base configuration (36,) holds them in its last 29 values")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+def _active_joints(joints, n: int) -> np.ndarray:
+    """``env.unwrapped.active_joints`` as distinct int indices below n, checked once."""
+    arr = np.asarray(joints)
+    if arr.ndim != 1 or arr.size == 0 or arr.dtype.kind not in "iu":
+        raise ValueError(f"env.unwrapped.active_joints must be a non-empty list of joint "
+                         f"indices, got {joints!r}")
+    if arr.min() < 0 or arr.max() >= n or len(np.unique(arr)) != arr.size:
+        raise ValueError(f"env.unwrapped.active_joints must be distinct indices in "
+                         f"0..{n - 1}, got {arr.tolist()}")
+    return arr.astype(np.int64)
 _OK, _BAD_ACTION, _BAD_POSTURE = 0, 1, 2
 _KERNELS: dict | None = None
 

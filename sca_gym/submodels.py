@@ -134,7 +134,8 @@ SUBMODELS: tuple[Submodel, ...] = _build()
 
 def submodel(number: int) -> Submodel:
     """The submodel with this number (1..10); ValueError otherwise."""
-    if not isinstance(number, int | np.integer) or not 1 <= number <= len(SUBMODELS):
+    if (isinstance(number, bool | np.bool_) or not isinstance(number, int | np.integer)
+            or not 1 <= number <= len(SUBMODELS)):
         raise ValueError(f"unknown submodel {number!r}; submodels are numbered 1 to "
                          f"{len(SUBMODELS)} (paper Table I)")
     return SUBMODELS[int(number) - 1]

@@ -293,7 +293,7 @@ def test_repulsion_of_overlapping_hulls_acts_at_their_centres(robot, standing):
 
 def test_bad_configurations_are_refused(robot, standing):
     for damping in (0.0, -0.1, float("nan")):
-        with pytest.raises(ValueError, match="damping must be a positive number"):
+        with pytest.raises(ValueError, match="damping must be (> 0|a finite)"):
             DifferentialIK(robot, damping=damping)
     ik = DifferentialIK(robot)
     with pytest.raises(ValueError, match=r"\(36,\)"):

@@ -29,6 +29,8 @@
 #include <stdint.h>
 
 #define MAX_WIDTH 256
+/* the kernels' status -1: what they refuse to index */
+#define BAD_PACKING "packed ints out of range (a width over MAX_WIDTH or a joint index outside q)"
 #define ALIGN __attribute__((aligned(32)))
 #define INLINE static inline __attribute__((always_inline))
 #define EXPORT __attribute__((visibility("default")))
@@ -96,19 +98,40 @@
 #undef HADD
 #undef REDUCE
 
-/* Whether params and ints have the sizes compiled.pack gives them (ints: the six sizes,
- * then K used-joint counts and K x W indices), so that a mismatched pair is an error,
- * not a read past either array. Sets TypeError otherwise. */
+/* Whether params and ints are what compiled.pack gives (ints: the six sizes K, W, H1,
+ * H2, H3, J, then K used-joint counts and K x W joint indices): sizes that match each
+ * other and the arrays, widths within MAX_WIDTH and multiples of 8 (the kernels' tiles),
+ * counts within W and indices within J. So an edited or mismatched pair is an error,
+ * never a read past an array. Sets TypeError or ValueError otherwise. */
 static int packing_matches(PyArrayObject *p, PyArrayObject *ints) {
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
-    const int64_t K = iv[0], W = iv[1], n1 = iv[2], n2 = iv[3], n3 = iv[4];
+    const int64_t K = iv[0], W = iv[1], n1 = iv[2], n2 = iv[3], n3 = iv[4], J = iv[5];
+    for (int i = 1; i < 5; i++)
+        if (iv[i] < 0 || iv[i] > MAX_WIDTH || iv[i] % 8) {
+            PyErr_SetString(PyExc_ValueError, "packed ints: a width is negative, over "
+                                              "MAX_WIDTH or not a multiple of 8");
+            return 0;
+        }
+    if (K < 1 || K > 4096 || J < 1 || J > MAX_WIDTH) {
+        PyErr_SetString(PyExc_ValueError, "packed ints: K or J out of range");
+        return 0;
+    }
     const int64_t params = K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1);
-    if (K < 1 || W < 0 || n1 < 0 || n2 < 0 || n3 < 0 || PyArray_SIZE(ints) != 6 + K + K * W ||
-        PyArray_SIZE(p) != params) {
+    if (PyArray_SIZE(ints) != 6 + K + K * W || PyArray_SIZE(p) != params) {
         PyErr_SetString(PyExc_TypeError,
                         "params and ints are not a packing of compiled.pack (sizes differ)");
         return 0;
     }
+    for (int64_t k = 0; k < K; k++)
+        if (iv[6 + k] < 0 || iv[6 + k] > W) {
+            PyErr_SetString(PyExc_ValueError, "packed ints: a used-joint count exceeds W");
+            return 0;
+        }
+    for (int64_t t = 0; t < K * W; t++)
+        if (iv[6 + K + t] < 0 || iv[6 + K + t] >= J) {
+            PyErr_SetString(PyExc_ValueError, "packed ints: a joint index is outside 0..J-1");
+            return 0;
+        }
     return 1;
 }
 
@@ -182,7 +205,7 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
         Py_DECREF(g);
         Py_XDECREF(o);
         PyErr_SetString(PyExc_ValueError, status == 0 ? "q contains NaN or inf"
-                                                      : "a layer is wider than MAX_WIDTH");
+                                                      : BAD_PACKING);
         return NULL;
     }
     if (!grad) {

@@ -373,7 +373,7 @@ static PyObject *rows_rows(RowsObject *r, PyObject *obj) {
     atomic_store(&r->state, IDLE);
     if (r->status != 1) {
         PyErr_SetString(PyExc_ValueError, r->status == 0 ? "q contains NaN or inf"
-                                                         : "a layer is wider than MAX_WIDTH");
+                                                         : BAD_PACKING);
         return NULL;
     }
     npy_intp cshape[2] = {(npy_intp)r->K, (npy_intp)r->n}, kshape[1] = {(npy_intp)r->K};

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..checks import real_array
 from ..learning.model import BoundaryModel, load_model, model_files
 from ..learning.network import Network
 from ..robot import ICub
@@ -16,7 +17,10 @@ from .fused import FusedWeights, feature_map
 from .kernels import NumbaKernel, NumpyKernel, TorchKernel
 
 BACKENDS = ("numpy", "numba", "torch")
-SET_FILE = "set.json"  #: optional description of a model set (fallbacks, notes)
+#: optional description of a model set: "fallback" (submodel: sibling set whose model it
+#: takes), "mirrored" (submodels that have no network of their own and go through their
+#: mirror partner's; a missing model file is an error otherwise), "margin_m", "why"
+SET_FILE = "set.json"
 
 
 def models_folder(name: str = "icub_v2_5", margin: str = "1cm") -> str:
@@ -88,6 +92,9 @@ class Boundary:
             entries.append((net, a, c))
             self.sources[sm.number] = source
         self.weights = FusedWeights.build(entries).astype(self.dtype)
+        if not self.weights.all_finite():
+            raise ValueError("a network's weights hold NaN or inf (a diverged training?); "
+                             "Gamma would be NaN and every check on it silently pass")
         self.backend = backend
         # filled in by load(): where the networks came from and their margins (m)
         self.folder: str | None = None
@@ -117,14 +124,18 @@ class Boundary:
             with open(os.path.join(folder, SET_FILE)) as fh:
                 info = json.load(fh)
         fallback = {int(k): v for k, v in info.get("fallback", {}).items()}
+        mirrored = {int(k) for k in info.get("mirrored", [])}
         for sm in SUBMODELS:
+            if sm.number in mirrored:
+                if sm.mirror_of is None:
+                    raise ValueError(f"{folder}/{SET_FILE} declares submodel {sm.number} "
+                                     "mirrored, but it has no mirror partner")
+                continue
             source = folder
-            if not all(os.path.exists(p) for p in model_files(folder, sm.number)):
-                if sm.number not in fallback:
-                    continue
+            if sm.number in fallback and not os.path.exists(model_files(folder,
+                                                                        sm.number)[0]):
                 source = os.path.join(os.path.dirname(folder), fallback[sm.number])
-                if not all(os.path.exists(p) for p in model_files(source, sm.number)):
-                    continue  # not there either: mirrored from its partner, if any
+            # load_model names a missing file: only a declared mirror may lack one
             models[sm.number] = load_model(source, sm.number, robot)
             if models[sm.number].method != "nn":
                 raise ValueError(f"{source}: submodel {sm.number} is a "
@@ -158,7 +169,7 @@ class Boundary:
             if not bool(self._torch.torch.isfinite(q).all()):
                 raise ValueError("q contains NaN or inf")
             return q, False
-        arr = np.asarray(q, dtype=self.dtype)
+        arr = real_array(q, "q").astype(self.dtype, copy=False)
         n = len(self.joint_names)
         if arr.shape != (n,) and (arr.ndim != 2 or arr.shape[1] != n):
             raise ValueError(f"q must have shape ({n},) or (N, {n}) in radians, got "
@@ -168,7 +179,8 @@ class Boundary:
         return arr, arr.ndim == 1
 
     def _eval(self, q, grad: bool):
-        if self._entry is not None and type(q) is np.ndarray and q.ndim == 1:
+        if (self._entry is not None and type(q) is np.ndarray and q.ndim == 1
+                and q.dtype.char in "fd"):
             # the native kernel's entry point: it converts q to its dtype and checks
             # shape and finiteness itself (a call here costs ~1 us less than the checks)
             return self._entry(q, self._params, self._ints, grad)

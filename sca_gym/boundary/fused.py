@@ -76,6 +76,10 @@ class FusedWeights:
         return cls(**{k: np.ascontiguousarray(np.array(v, dtype=np.float64))
                       for k, v in stack.items()})
 
+    def all_finite(self) -> bool:
+        """Whether every weight is finite (NaN weights make every Gamma NaN)."""
+        return all(np.isfinite(getattr(self, k)).all() for k in self.__dataclass_fields__)
+
     def astype(self, dtype) -> FusedWeights:
         return FusedWeights(**{k: np.ascontiguousarray(getattr(self, k), dtype=dtype)
                                for k in self.__dataclass_fields__})

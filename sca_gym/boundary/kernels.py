@@ -31,9 +31,19 @@ NATIVE_CHUNK = 4096  #: postures per call of the native batch kernel (~3 ms a ca
 _POOL = None
 
 
+def _forget_pool() -> None:
+    # A fork()ed child inherits the executor object but not its threads: work queued
+    # there would wait forever. The child builds its own pool on first use.
+    global _POOL
+    _POOL = None
+
+
+os.register_at_fork(after_in_child=_forget_pool)
+
+
 def _pool():
     """Worker threads for batch blocks, one per core (numpy releases the GIL in its
-    matmuls and ufuncs)."""
+    matmuls and ufuncs); a fork()ed child gets a pool of its own."""
     global _POOL
     if _POOL is None:
         from concurrent.futures import ThreadPoolExecutor

@@ -4,13 +4,22 @@
 worker processes (each with its own FCL scene) or as Ray tasks, and finally the
 summary. Rerun with the same configuration and folder, it verifies the chunks already
 written, regenerates any that is corrupt (kept aside as ``*.corrupt``), and continues.
+
+One generator at a time per folder: it holds an exclusive lock on ``<folder>/.lock``
+(``flock``, released by the OS when the process dies), and a second one refuses to
+start. Local workers watch their parent and exit when it is gone, so killing only the
+``sca-gym dataset`` process leaves no worker behind.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import glob
 import os
-from collections.abc import Callable
+import threading
+import time
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 
@@ -34,6 +43,7 @@ from .store import (
 )
 
 BACKENDS = ("local", "ray")
+LOCK = ".lock"  #: the generator's lock file in a dataset folder
 _CHECKERS: dict[str, MeshChecker] = {}  # one FCL scene per process and robot model
 
 
@@ -82,7 +92,7 @@ def _prepare(config: DatasetConfig, out: str, robot: ICub) -> dict:
         raise ValueError(f"cannot write to the dataset folder {out}; choose another --out")
     existing = read_manifest(out)
     if existing is None:
-        if os.listdir(out):
+        if set(os.listdir(out)) - {LOCK}:
             raise ValueError(f"{out} is not empty and holds no dataset manifest; choose an "
                              f"empty or new folder (nothing was changed)")
         from ..collision_pairs import load_pairs
@@ -124,13 +134,48 @@ def _scan(config: DatasetConfig, out: str, dim: int, log: Callable[[str], None]
     return done, pending
 
 
+@contextlib.contextmanager
+def folder_lock(out: str) -> Iterator[None]:
+    """Hold ``out``'s generator lock; ValueError when another process holds it."""
+    try:
+        os.makedirs(out, exist_ok=True)
+        fd = os.open(os.path.join(out, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise ValueError(f"cannot create the dataset folder {out}: {exc.strerror}") from exc
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise ValueError(f"another generator (pid {holder}) is writing {out}; wait for "
+                             "it to finish, or use another --out (nothing was changed)"
+                             ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _watch_parent(parent: int) -> None:
+    """Worker initializer: exit as soon as the generating process is gone (its pool
+    would otherwise keep computing, a few hundred MB each, for good)."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="sca-gym-parent-watch").start()
+
+
 def _run_local(config: DatasetConfig, pending: list[int], workers: int):
     cfg = config.to_dict()
     if workers == 1:
         for i in pending:
             yield i, make_chunk(cfg, i)
         return
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                             initializer=_watch_parent, initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(make_chunk, cfg, i): i for i in pending}
         try:
             while futures:
@@ -182,6 +227,13 @@ def generate_dataset(config: DatasetConfig, out: str, workers: int = 1,
         raise ValueError(f"unknown backend {backend!r}; use one of {BACKENDS}")
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"{out} exists and is not a folder")
+    with folder_lock(out):
+        return _generate(config, out, workers, backend, ray_address, progress, log)
+
+
+def _generate(config, out, workers, backend, ray_address, progress, log) -> dict:
     robot = ICub(config.robot)
     dim = submodel(config.submodel).dim
     manifest = _prepare(config, out, robot)

@@ -24,6 +24,7 @@ import fcl
 import numpy as np
 
 from ..boundary import Boundary, native
+from ..checks import check_number
 from ..collision_pairs import load_pairs
 from ..constraints import FLOOR, collision_rows
 from ..constraints import kernels as constraint_kernels
@@ -88,7 +89,8 @@ class LearnedCollision(CollisionStrategy):
     def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
                  floor: float = FLOOR, threaded: bool | None = None) -> None:
         self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
-        self.margin, self.floor = margin, floor
+        self.margin = check_number("margin", margin)
+        self.floor = check_number("floor", floor)
         self.threaded = native.cores() >= 2 if threaded is None else bool(threaded)
         self._exp_floor = math.exp(floor)
         self._rows_at = constraint_kernels()["rows_at"]

@@ -24,6 +24,7 @@ stops, and the result lists the failure.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..checks import as_batch, check_limits
+from ..checks import as_batch, check_limits, check_number
 from ..qp import QPSolver, make_solver
 from ..robot import ICub
 from .collision import CollisionStrategy, NoCollision
@@ -85,6 +86,10 @@ class DifferentialIK:
             the joint limits). The linearisation of Gamma holds only near q: an
             unbounded first step towards a far target moves joints by ~1 rad and can
             jump across a whole collided region.
+
+    Threads: an IK keeps its kinematics buffers and the solver's warm start between
+    iterations, so one object serves one thread at a time; a second thread entering
+    :meth:`solve` meanwhile gets a RuntimeError. Build one IK per thread.
     """
 
     def __init__(self, robot: ICub | None = None, collision: CollisionStrategy | None = None,
@@ -96,11 +101,16 @@ class DifferentialIK:
         self.model, self.data = self.kin.model, self.kin.model.createData()
         self.collision = collision or NoCollision()
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
-        if not (np.isfinite(damping) and damping > 0):
-            # R > 0 keeps the QP strictly convex: one optimum, and DAQP needs it
-            raise ValueError(f"damping must be a positive number, got {damping}")
-        self.damping, self.iterations, self.tol = damping, iterations, tol
-        self.max_step = np.inf if max_step is None else float(max_step)
+        # R > 0 keeps the QP strictly convex: one optimum, and DAQP needs it
+        damping = check_number("damping", damping, positive=True)
+        if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer) \
+                or iterations < 1:
+            raise ValueError(f"iterations must be a whole number >= 1, got {iterations!r}")
+        tol = None if tol is None else check_number("tol", tol, positive=True)
+        self.damping, self.iterations, self.tol = damping, int(iterations), tol
+        self.max_step = (np.inf if max_step is None
+                         else check_number("max_step", max_step, positive=True))
+        self._busy = threading.Lock()
         self._iq, self._iv = self.kin._iq, self.kin._iv
         self._q_full = pin.neutral(self.model)
         self._v_full = np.zeros(self.model.nv)
@@ -213,6 +223,15 @@ class DifferentialIK:
 
     def solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
         """Run the IK from ``q0`` (36,) towards ``tasks``; see :class:`IKResult`."""
+        if not self._busy.acquire(blocking=False):
+            raise RuntimeError("this DifferentialIK is solving in another thread; it is "
+                               "not thread-safe: build one DifferentialIK per thread")
+        try:
+            return self._solve(q0, tasks)
+        finally:
+            self._busy.release()
+
+    def _solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
         q = self.check_configuration(q0)
         plan = self._plan(tasks)
         nv = self.nv

@@ -4,19 +4,21 @@
 the model is (method, submodel, feature joints, thresholds), what it is for (robot
 model name, URDF/mesh hash, the robot's joint order), where it came from (dataset
 manifest and content hash, training command, code version) and how good it is
-(metrics on held-out sets). Loading checks the card against the robot and refuses a
-model made for another robot, mesh set or joint order, saying what differs.
+(metrics on held-out sets), and the SHA-256 of the weights (``weights_sha256``).
+Loading checks the card against the robot and refuses a model made for another robot,
+mesh set or joint order, weights that are not the card's own (a file copied over
+another) and weights that are not finite, saying what differs.
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..io import write_json, write_npz
+from ..io import read_json, read_npz, write_json, write_npz
 from ..robot import ICub
 from ..submodels import submodel
 from .kernel import RBFExpansion
@@ -24,6 +26,16 @@ from .network import Network
 
 FORMAT = "sca-gym-model/1"
 METHODS = {"nn": Network, "svm": RBFExpansion, "sparse-svm": RBFExpansion}
+
+
+def weights_hash(arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 over a model's arrays: names, dtypes, shapes and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def model_files(folder: str, number: int) -> tuple[str, str]:
@@ -59,10 +71,13 @@ class BoundaryModel:
         return self.network.gamma(x)
 
     def save(self, folder: str) -> tuple[str, str]:
-        """Write weights and card atomically; returns their paths."""
+        """Write weights and card (with the weights' hash) atomically; returns their
+        paths."""
         os.makedirs(folder, exist_ok=True)
         npz, card = model_files(folder, self.submodel)
-        write_npz(npz, **self.network.arrays())
+        arrays = self.network.arrays()
+        self.card["weights_sha256"] = weights_hash(arrays)
+        write_npz(npz, **arrays)
         write_json(self.card, card)
         return npz, card
 
@@ -95,10 +110,18 @@ def make_card(robot: ICub, number: int, margin: float, near: float, method: str,
 
 def check_card(card: dict, robot: ICub, path: str = "model") -> None:
     """Refuse a model made for another robot, mesh set, joint order or submodel."""
-    if card.get("format") != FORMAT:
-        raise ValueError(f"{path}: not an sca-gym model card (format {card.get('format')!r},"
-                         f" expected {FORMAT!r})")
-    made = card["robot"]
+    if not isinstance(card, dict) or card.get("format") != FORMAT:
+        found = card.get("format") if isinstance(card, dict) else type(card).__name__
+        raise ValueError(f"{path}: not an sca-gym model card (format {found!r}, expected "
+                         f"{FORMAT!r})")
+    missing = [k for k in ("method", "submodel", "features", "robot", "thresholds_m")
+               if k not in card]
+    made = card.get("robot")
+    if not missing and isinstance(made, dict):
+        missing = [f"robot.{k}" for k in ("model", "hash", "joint_order") if k not in made]
+    if missing or not isinstance(made, dict):
+        raise ValueError(f"{path}: the model card lacks {missing or ['robot']}; it is "
+                         "incomplete: restore it or retrain the model with sca-gym train")
     if made["model"] != robot.model_name:
         raise ValueError(f"{path} was trained for the robot model {made['model']!r}, not "
                          f"{robot.model_name!r}; train one for this robot with sca-gym train")
@@ -124,20 +147,54 @@ def load_model(folder: str, number: int, robot: ICub | None = None) -> BoundaryM
     for p in (npz, card_path):
         if not os.path.exists(p):
             raise ValueError(f"no model for submodel {number} in {folder} ({p} missing)")
+    card = read_json(card_path, "restore the card or retrain the model with sca-gym train")
+    check_card(card, robot, card_path)
+    if card["method"] not in METHODS:
+        raise ValueError(f"{card_path}: unknown method {card['method']!r}; one of "
+                         f"{sorted(METHODS)}")
     try:
-        with open(card_path) as fh:
-            card = json.load(fh)
-        if card.get("method") not in METHODS:
-            raise ValueError(f"unknown method {card.get('method')!r} in the card")
-        with np.load(npz, allow_pickle=False) as arrays:
-            network = METHODS[card["method"]].from_arrays(dict(arrays))
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+        arrays = read_npz(npz)
+    except ValueError as exc:
+        raise ValueError(f"{npz}: {exc}; restore the file or retrain the model") from exc
+    expected = card.get("weights_sha256")
+    if expected is None:
+        raise ValueError(f"{card_path} holds no weights_sha256, so the weights cannot be "
+                         "checked; retrain the model, or run `sca-gym stamp-weights "
+                         f"{folder}` once you know the weights are this card's own")
+    if weights_hash(arrays) != expected:
+        raise ValueError(f"{npz} is not the weights its card {card_path} describes (SHA-256 "
+                         f"differs: another model's file copied over it?); restore it or "
+                         "retrain the model")
+    try:
+        network = METHODS[card["method"]].from_arrays(arrays)
+    except (ValueError, KeyError) as exc:
         raise ValueError(f"cannot read the model of submodel {number} in {folder}: "
                          f"{exc}") from exc
-    check_card(card, robot, card_path)
+    bad = [k for k, a in arrays.items() if a.dtype.kind == "f" and not np.isfinite(a).all()]
+    if bad:
+        raise ValueError(f"{npz}: weights {bad} hold NaN or inf; the model is unusable "
+                         "(a diverged training?); retrain it")
     if card["submodel"] != number:
         raise ValueError(f"{card_path} describes submodel {card['submodel']}, not {number}")
     if network.dim != submodel(number).dim:
         raise ValueError(f"{npz}: {network.dim} inputs, submodel {number} has "
                          f"{submodel(number).dim} features")
     return BoundaryModel(network, card)
+
+
+def stamp_weights(folder: str) -> list[str]:
+    """Add ``weights_sha256`` to every model card in ``folder`` that lacks one (cards
+    written before the hash existed); returns the cards changed. Run it only on
+    weights known to be the cards' own: the hash vouches for them from then on."""
+    changed = []
+    for number in range(1, 11):
+        npz, card_path = model_files(folder, number)
+        if not (os.path.exists(npz) and os.path.exists(card_path)):
+            continue
+        card = read_json(card_path, "restore the card")
+        if "weights_sha256" in card:
+            continue
+        card["weights_sha256"] = weights_hash(read_npz(npz))
+        write_json(card, card_path)
+        changed.append(card_path)
+    return changed
