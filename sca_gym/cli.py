@@ -15,12 +15,27 @@ def _robot(args: argparse.Namespace):
     return ICub(args.model)
 
 
-def _save(robot, report: dict, out: str | None, filename: str) -> str:
-    """Write a report to ``out`` or, by default, over the file shipped for ``robot``."""
+RESULTS = "results"  #: default output folder (git-ignored): no command overwrites shipped files
+
+
+def _shipped_or_results(robot, out: str | None, filename: str, replace: bool) -> str:
+    """Where a command that can remake a shipped file writes: ``out``, or the shipped
+    file itself only with ``--replace-shipped``, else ``results/<filename>``."""
     from .collision_pairs import model_dir
+
+    if out:
+        return out
+    if replace:
+        return os.path.join(model_dir(robot), filename)
+    os.makedirs(RESULTS, exist_ok=True)
+    return os.path.join(RESULTS, filename)
+
+
+def _save(robot, report: dict, args: argparse.Namespace, filename: str) -> str:
+    """Write a report where :func:`_shipped_or_results` says."""
     from .io import write_json
 
-    path = out or os.path.join(model_dir(robot), filename)
+    path = _shipped_or_results(robot, args.out, filename, args.replace_shipped)
     write_json(report, path)
     return path
 
@@ -47,7 +62,7 @@ def cmd_pairs(args: argparse.Namespace) -> int:
     robot = _robot(args)
     report = derive_pairs(robot, samples=args.samples, seed=args.seed, always=args.always,
                           overlap=args.overlap, progress=True)
-    out = _save(robot, report, args.out, PAIRS_FILE)
+    out = _save(robot, report, args, PAIRS_FILE)
     for k, v in report["submodels"].items():
         print(f"submodel {k:>2}: {len(v['checked']):>3} checked, "
               f"{len(v['excluded']):>3} excluded  ({v['links']})")
@@ -58,7 +73,10 @@ def cmd_pairs(args: argparse.Namespace) -> int:
 def cmd_certify_pairs(args: argparse.Namespace) -> int:
     from .pair_bounds import certify_pairs
 
-    summary = certify_pairs(_robot(args), args.out_dir, step=args.step)
+    robot = _robot(args)
+    out_dir = args.out_dir or (None if args.replace_shipped
+                               else os.path.join(RESULTS, "pair_bounds"))
+    summary = certify_pairs(robot, out_dir, step=args.step)
     for t in summary["pairs"]:
         print(f"{' - '.join(t['pair']):<28} {', '.join(t['joints']):<34} "
               f"{t['nodes']:>6} nodes  {100 * t['min_m']:.2f}-{100 * t['max_m']:.2f} cm  "
@@ -72,7 +90,7 @@ def cmd_symmetry(args: argparse.Namespace) -> int:
 
     robot = _robot(args)
     report = measure_symmetry(robot, samples=args.samples, seed=args.seed)
-    out = _save(robot, report, args.out, SYMMETRY_FILE)
+    out = _save(robot, report, args, SYMMETRY_FILE)
     print(f"{'SM':>3}  {'max |d_k(Mq) - d_partner(q)| [mm]':>34}  {'99th pct [mm]':>13}")
     for k, v in report["max_error_m"].items():
         print(f"{k:>3}  {v * 1e3:>34.3f}  {report['p99_error_m'][k] * 1e3:>13.3f}")
@@ -103,6 +121,25 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     dep = manifest["departure_from_uniform"]
     print(f"{args.out}: {manifest['records']} records {manifest['counts']}; uniform label "
           f"rates {dep['uniform_label_rates']}; perturbed share {dep['perturbed_share']:.2f}")
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from .learning.study import Variant, run_variant, study_table
+
+    if args.table:
+        print(study_table(args.out))
+        return 0
+    if args.submodel is None or args.data is None or args.name is None:
+        print("sca-gym study: --submodel, --data and --name are needed to run a variant "
+              "(or --table to print the study)", file=sys.stderr)
+        return 2
+    variant = Variant(args.name, args.submodel, args.data, args.records, args.threshold,
+                      tuple(args.hidden), args.seed, args.max_minutes, args.max_epochs)
+    r = run_variant(variant, args.out, progress=not args.quiet)
+    tests = ", ".join(f"{k} {m['accuracy']:.4f}" for k, m in r["tests"].items())
+    print(f"submodel {args.submodel} {args.name}: train {r['train']['accuracy']:.4f}, "
+          f"{tests}; wrote {args.out}")
     return 0
 
 
@@ -167,6 +204,9 @@ def cmd_plot_slice(args: argparse.Namespace) -> int:
                          margin=args.margin)
     print(f"wrote {args.out}: learned and mesh labels agree on "
           f"{100 * summary['label_agreement']:.1f} % of the grid")
+    for kind in ("learned", "mesh"):
+        if not summary[f"{kind}_boundary"]:
+            print(f"note: the slice holds no {kind} boundary (one class everywhere)")
     return 0
 
 
@@ -295,13 +335,15 @@ def cmd_plan_queries(args: argparse.Namespace) -> int:
     from .planners.queries import generate_queries, save_queries
 
     counts = dict(zip(("arms", "upper_body", "whole_body"), args.counts, strict=True))
-    data = generate_queries(_robot(args), counts, seed=args.seed,
+    robot = _robot(args)
+    out = _shipped_or_results(robot, args.out, "plan_queries.json", args.replace_shipped)
+    data = generate_queries(robot, counts, seed=args.seed,
                             min_blocked=args.min_blocked, progress=not args.quiet)
-    save_queries(data, args.out)
+    save_queries(data, out)
     for q in data["queries"]:
         print(f"{q['name']:<14} straight line blocked {100 * q['straight_line_blocked']:5.1f} %"
               f"  ({q['draws']} draws)")
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0
 
 
@@ -348,6 +390,54 @@ def cmd_render_posture(args: argparse.Namespace) -> int:
     return 0
 
 
+#: help of options that read the same in every command
+_COMMON_HELP = {
+    "--seed": "random seed",
+    "--submodel": "submodel number, 1 to 10 (paper Table I)",
+    "--samples": "uniform postures sampled",
+    "--backend": "local worker processes, or Ray tasks",
+    "--chunk-size": "records per chunk file (the unit of resuming)",
+    "--method": "nn: the paper's network; svm, sparse-svm: its kernel baselines",
+    "--max-epochs": "training stops after this many epochs",
+    "--max-minutes": "training stops after this many minutes",
+    "--methods": "methods to run",
+    "--repetitions": "train/test splits (the paper: 5)",
+    "--test-size": "test records per split",
+    "--submodels": "only these submodels (default: all ten)",
+    "--margin": "collided threshold of the models: a model set name (1cm, 3cm) or metres",
+    "--joints": "the two joints on the axes",
+    "--resolution": "grid points per axis",
+    "--mesh-resolution": "grid points per axis of the exact mesh boundary",
+    "--models": "shipped model set name or a model folder",
+    "--out": "output file",
+    "--postures": "postures timed",
+    "--quiet": "no progress bar",
+}
+
+
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless it says it already."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("%(default)" not in text and "default" not in text
+                and action.default is not None and action.default is not False
+                and action.default is not argparse.SUPPRESS and action.option_strings):
+            text += " (default: %(default)s)"
+        return text
+
+
+def _document(parser: argparse.ArgumentParser) -> None:
+    """Give every option a help text and every parser the defaults formatter."""
+    parser.formatter_class = _DefaultsFormatter
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _document(sub)
+        elif action.help is None and action.option_strings:
+            action.help = _COMMON_HELP.get(action.option_strings[0], "")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sca-gym",
@@ -366,19 +456,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exclude pairs closer than 1 cm in at least this share of postures")
     p.add_argument("--overlap", type=float, default=0.30,
                    help="exclude pairs <= 3 joints apart closer than 1 cm in this share")
-    p.add_argument("--out", help="output JSON (default: the shipped file)")
+    p.add_argument("--out", help="output JSON (default: results/collision_pairs.json)")
+    p.add_argument("--replace-shipped", action="store_true",
+                   help="write over the shipped collision_pairs.json (without --out)")
     p.set_defaults(func=cmd_pairs)
 
     p = sub.add_parser("certify-pairs", help="tabulate exact distances of pairs moved by "
                        "two joints (lets labels skip their mesh distances)")
     p.add_argument("--step", type=float, default=0.01, help="grid step (rad)")
-    p.add_argument("--out-dir", help="folder for pair_bounds.npz/.json (default: shipped)")
+    p.add_argument("--out-dir", help="folder for pair_bounds.npz/.json (default: "
+                   "results/pair_bounds)")
+    p.add_argument("--replace-shipped", action="store_true",
+                   help="write over the shipped pair_bounds files (without --out-dir)")
     p.set_defaults(func=cmd_certify_pairs)
 
     p = sub.add_parser("symmetry", help="measure the left/right mirror symmetry")
     p.add_argument("--samples", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", help="output JSON (default: the shipped file)")
+    p.add_argument("--out", help="output JSON (default: results/symmetry.json)")
+    p.add_argument("--replace-shipped", action="store_true",
+                   help="write over the shipped symmetry.json (without --out)")
     p.set_defaults(func=cmd_symmetry)
 
     p = sub.add_parser("demo", help="shipped Gamma vs the mesh checker, then a short "
@@ -460,6 +557,27 @@ def build_parser() -> argparse.ArgumentParser:
                         "rejected on the uniform held-out sets")
     p.add_argument("--margin", default="1cm")
     p.set_defaults(func=cmd_models)
+
+    p = sub.add_parser("study", help="factor study: train one variant of today's setting "
+                       "and judge it on the held-out sets (or --table)")
+    p.add_argument("--name", help="variant name (result: OUT/smNN-NAME.json; an existing "
+                   "result is kept)")
+    p.add_argument("--submodel", type=int)
+    p.add_argument("--data", help="training dataset folder or packed file")
+    p.add_argument("--records", type=int, default=300_000,
+                   help="first records of the dataset to use, 10%% of them for validation "
+                        "(default: %(default)s, the shipped models' 270k + 30k)")
+    p.add_argument("--threshold", type=float, default=0.01,
+                   help="collided below this distance, m (default: %(default)s)")
+    p.add_argument("--hidden", type=int, nargs="+", default=[50, 30, 10],
+                   help="hidden widths (default: the paper's 50 30 10)")
+    p.add_argument("--seed", type=int, default=0, help="(default: %(default)s)")
+    p.add_argument("--max-minutes", type=float, default=15.0, help="(default: %(default)s)")
+    p.add_argument("--max-epochs", type=int, default=400, help="(default: %(default)s)")
+    p.add_argument("--out", default="results/study", help="(default: %(default)s)")
+    p.add_argument("--table", action="store_true", help="print the table of OUT and exit")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("stamp-weights", help="add the weights' SHA-256 to model cards that "
                        "lack one (only for weights known to be the cards' own)")
@@ -553,7 +671,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resolution", type=float, default=0.01,
                    help="path verification step (rad)")
-    p.add_argument("--out-dir", default="bench_results/plan")
+    p.add_argument("--out-dir", default="results/bench/plan",
+                   help="folder for plan.json, plan.png and the OMPL logs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench_plan)
 
@@ -563,7 +682,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--min-blocked", type=float, default=0.1,
                    help="least share of the straight line in collision")
-    p.add_argument("--out", default="models/icub_v2_5/plan_queries.json")
+    p.add_argument("--out", help="output JSON (default: results/plan_queries.json)")
+    p.add_argument("--replace-shipped", action="store_true",
+                   help="write over the shipped plan_queries.json (without --out)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plan_queries)
 
@@ -574,6 +695,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="links closer than this (m) are drawn red (default: contact)")
     p.add_argument("--out", default="posture.png")
     p.set_defaults(func=cmd_render_posture)
+    _document(parser)
     return parser
 
 

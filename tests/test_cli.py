@@ -45,3 +45,48 @@ def test_pairs_command_writes_a_small_report(tmp_path):
     report = json.loads(out_file.read_text())
     assert report["criteria"]["always_close"]["samples"] == 6
     assert len(report["submodels"]) == 10
+
+
+def test_commands_never_overwrite_shipped_files_by_default(tmp_path, monkeypatch, robot):
+    import hashlib
+    import os
+
+    from sca_gym.collision_pairs import PAIRS_FILE, model_dir
+
+    shipped = os.path.join(model_dir(robot), PAIRS_FILE)
+    before = hashlib.sha256(open(shipped, "rb").read()).hexdigest()
+    monkeypatch.chdir(tmp_path)
+    assert main(["pairs", "--samples", "4"]) == 0
+    assert (tmp_path / "results" / PAIRS_FILE).exists()
+    assert hashlib.sha256(open(shipped, "rb").read()).hexdigest() == before
+
+
+def test_help_shows_every_option_with_a_text_and_its_default():
+    import argparse
+
+    from sca_gym.cli import build_parser
+
+    def walk(parser):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    yield from walk(sub)
+            elif action.option_strings and action.dest != "help":
+                yield parser, action
+
+    for parser, action in walk(build_parser()):
+        assert action.help, (parser.prog, action.option_strings)
+        text = parser.formatter_class(parser.prog)._get_help_string(action)
+        if action.default is not None and action.default is not False:
+            assert "default" in text, (parser.prog, action.option_strings)
+    out = run("bench", "ik", "--help").stdout
+    assert "(default: 1000)" in " ".join(out.split())
+
+
+def test_a_slice_without_a_boundary_is_drawn_and_said(tmp_path, capsys):
+    png = str(tmp_path / "s.png")
+    assert main(["plot", "slice", "--submodel", "1", "--joints", "l_shoulder_pitch",
+                 "r_shoulder_pitch", "--resolution", "8", "--mesh-resolution", "3",
+                 "--out", png]) == 0
+    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert "holds no learned boundary" in capsys.readouterr().out

@@ -95,7 +95,7 @@ def _run_config(problem, validity, planners, query, runs, time_limit, guided, se
 
 def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         mesh_time_limit: float = 30.0, queries: str | None = None, names=None,
-        seed: int = 0, resolution: float = 0.01, out_dir: str = "bench_results/plan",
+        seed: int = 0, resolution: float = 0.01, out_dir: str = "results/bench/plan",
         progress: bool = True) -> dict:
     """Run the benchmark; writes ``out_dir``/{plan.json, plan.png, *.log}."""
     from ompl import util as ou

@@ -62,9 +62,12 @@ def plot_slice(robot: ICub, number: int, joints: tuple[str, str], out: str,
     im = ax.pcolormesh(np.rad2deg(aa), np.rad2deg(bb), gamma, cmap="RdBu", vmin=-lim,
                        vmax=lim, shading="auto")
     fig.colorbar(im, ax=ax, label=f"Gamma_{number} (> 0 free)")
-    ax.contourf(np.rad2deg(aa), np.rad2deg(bb), gamma, levels=[gamma.min() - 1, 0],
-                colors="none", hatches=["//"])
-    ax.contour(np.rad2deg(aa), np.rad2deg(bb), gamma, levels=[0], colors="k", linewidths=2)
+    learned_boundary = bool(gamma.min() < 0 < gamma.max())
+    if learned_boundary:  # contour levels need both sides of Gamma = 0 on the slice
+        ax.contourf(np.rad2deg(aa), np.rad2deg(bb), gamma, levels=[gamma.min() - 1, 0],
+                    colors="none", hatches=["//"])
+        ax.contour(np.rad2deg(aa), np.rad2deg(bb), gamma, levels=[0], colors="k",
+                   linewidths=2)
     if dist.min() < boundary.margin <= dist.max():
         ax.contour(np.rad2deg(ma), np.rad2deg(mb), dist.reshape(ma.shape),
                    levels=[boundary.margin], colors="red", linestyles="--", linewidths=2)
@@ -76,12 +79,18 @@ def plot_slice(robot: ICub, number: int, joints: tuple[str, str], out: str,
               arrows[::step, ::step, 0], arrows[::step, ::step, 1], color="0.2", width=0.003)
     ax.set_xlabel(f"{joints[0]} [deg]")
     ax.set_ylabel(f"{joints[1]} [deg]")
+    mesh_boundary = bool(dist.min() < boundary.margin <= dist.max())
+    none = [name for name, there in (("learned", learned_boundary),
+                                     ("mesh", mesh_boundary)) if not there]
+    note = (f"; this slice holds no {' and no '.join(none)} boundary (all "
+            f"{'free' if gamma.min() > 0 else 'collided'} for Gamma)" if none else "")
     ax.set_title(f"Submodel {number}: learned boundary (black) vs mesh distance = "
                  f"{boundary.margin * 100:g} cm (red)\nother joints at '{base}'; labels agree "
-                 f"on {100 * agree:.1f} % of a {mesh_resolution}x{mesh_resolution} grid",
-                 fontsize=9)
+                 f"on {100 * agree:.1f} % of a {mesh_resolution}x{mesh_resolution} grid"
+                 f"{note}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return {"submodel": number, "joints": list(joints), "base_posture": base,
-            "label_agreement": agree, "out": out}
+            "label_agreement": agree, "out": out, "learned_boundary": learned_boundary,
+            "mesh_boundary": mesh_boundary}

@@ -1,0 +1,137 @@
+"""The factor study: what carries the gap between our boundary networks and the paper's.
+
+One *variant* changes one factor of today's training setting (the shipped models: the
+submodel's 300k perturbation-balanced records, collided below 1 cm, the paper's
+50-30-10 network) and is judged on the same held-out sets as the shipped models. Each
+variant is one JSON file (``<out>/sm<NN>-<name>.json``), so a study is resumable and its
+table (:func:`study_table`) is made from whatever variants have finished.
+
+Metrics, for a truth threshold t (the variant's collided threshold) and Gamma = 0:
+
+* accuracy, TPR (free called free: the paper's positive class) and TNR (collided called
+  collided), as in the model cards;
+* the accuracy per distance bucket: collided (d < t), near (t <= d < 5 cm), free
+  (d >= 5 cm), which says where a network errs.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..io import write_json
+from ..labels import NEAR
+from .train import TrainConfig, train_network
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One training setting: ``records`` of ``data`` (in chunk order; None: all), labels
+    ``distance < threshold``, hidden widths ``hidden``."""
+
+    name: str
+    submodel: int
+    data: str
+    records: int | None = 300_000
+    threshold: float = 0.01
+    hidden: tuple[int, ...] = (50, 30, 10)
+    seed: int = 0
+    max_minutes: float = 15.0
+    max_epochs: int = 400
+
+
+def bucket_metrics(gamma: np.ndarray, distance: np.ndarray, threshold: float,
+                   near: float = NEAR) -> dict:
+    """Accuracy, TPR, TNR and per-bucket accuracy of ``gamma`` against distances."""
+    collided = distance < threshold
+    called_collided = gamma <= 0
+    right = called_collided == collided
+    buckets = {"collided": collided, "near": ~collided & (distance < near),
+               "free": distance >= near}
+    out = {"samples": int(len(gamma)), "accuracy": float(right.mean()),
+           "TPR": float(right[~collided].mean()) if (~collided).any() else float("nan"),
+           "TNR": float(right[collided].mean()) if collided.any() else float("nan")}
+    for name, mask in buckets.items():
+        out[f"{name}_n"] = int(mask.sum())
+        out[f"{name}_accuracy"] = float(right[mask].mean()) if mask.any() else float("nan")
+    return out
+
+
+def held_out_sets(number: int, root: str | None = None) -> dict[str, str]:
+    """The held-out sets of submodel ``number`` that exist: the committed balanced and
+    uniform sets, and a rejection-sampled set ``data/test/smNN-rejection`` when made."""
+    from importlib import resources
+
+    shipped = str(resources.files("sca_gym.models") / "icub_v2_5" / "testsets")
+    sets = {kind: os.path.join(shipped, f"sm{number:02d}-{kind}.npz")
+            for kind in ("balanced", "uniform")}
+    rejection = os.path.join(root or "data/test", f"sm{number:02d}-rejection")
+    if os.path.exists(os.path.join(rejection, "manifest.json")):
+        sets["rejection"] = rejection
+    return {k: v for k, v in sets.items() if os.path.exists(v)}
+
+
+def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
+    """Train ``variant`` and evaluate it on :func:`held_out_sets`; writes and returns its
+    result (an existing result file is returned as it is: the study resumes)."""
+    from ..dataset import load_dataset
+
+    path = os.path.join(out, f"sm{variant.submodel:02d}-{variant.name}.json")
+    if os.path.exists(path):
+        with open(path) as fh:
+            return json.load(fh)
+    data = load_dataset(variant.data)
+    if data.config.submodel != variant.submodel:
+        raise ValueError(f"{variant.data} holds submodel {data.config.submodel}, not "
+                         f"{variant.submodel}")
+    n = len(data) if variant.records is None else variant.records
+    if n > len(data):
+        raise ValueError(f"{variant.data} holds {len(data)} records, fewer than {n}")
+    if variant.threshold > data.config.near:
+        raise ValueError(f"threshold {variant.threshold} m is beyond the dataset's exact "
+                         f"distances (< {data.config.near} m)")
+    x, d = data.features[:n], data.distance[:n]
+    config = TrainConfig(seed=variant.seed, hidden=tuple(variant.hidden),
+                         max_minutes=variant.max_minutes, max_epochs=variant.max_epochs)
+    t0 = time.perf_counter()
+    network, info = train_network(x, d < variant.threshold, config, progress=progress)
+    result = {"variant": asdict(variant), "records": int(n),
+              "train_collided_share": float(np.mean(d < variant.threshold)),
+              "epochs": info["epochs"], "val_accuracy": info["val_accuracy"],
+              "seconds": time.perf_counter() - t0,
+              "train": bucket_metrics(network.gamma(x), d, variant.threshold),
+              "tests": {}}
+    for kind, test in held_out_sets(variant.submodel).items():
+        t = load_dataset(test)
+        result["tests"][kind] = bucket_metrics(network.gamma(t.features), t.distance,
+                                               variant.threshold)
+    os.makedirs(out, exist_ok=True)
+    write_json(result, path)
+    return result
+
+
+def study_table(folder: str) -> str:
+    """A markdown table of every variant result in ``folder``."""
+    rows = []
+    for path in sorted(glob.glob(os.path.join(folder, "sm*.json"))):
+        with open(path) as fh:
+            r = json.load(fh)
+        v = r["variant"]
+        cells = [str(v["submodel"]), v["name"], f"{r['records'] // 1000}k",
+                 f"{100 * v['threshold']:g} cm", "-".join(map(str, v["hidden"])),
+                 f"{r['train']['accuracy']:.4f}"]
+        for kind in ("balanced", "rejection", "uniform"):
+            m = r["tests"].get(kind)
+            cells += ([f"{m['accuracy']:.4f}", f"{m['TPR']:.3f}", f"{m['TNR']:.3f}",
+                       f"{m['collided_accuracy']:.3f} / {m['near_accuracy']:.3f} / "
+                       f"{m['free_accuracy']:.3f}"] if m else ["-"] * 4)
+        rows.append("| " + " | ".join(cells) + " |")
+    head = ("| SM | variant | records | collided below | network | train acc | "
+            + " | ".join(f"{k} acc | TPR | TNR | by bucket (c / n / f)"
+                         for k in ("balanced", "rejection", "uniform")) + " |")
+    return "\n".join([head, "|" + "---|" * (6 + 12)] + rows)
