@@ -5,6 +5,10 @@
 ``sca_gym/ICubReachBimanual-v0``              both hands to their own targets
 ``sca_gym/ICubReachSafe-v0``                  ICubReach-v0 behind :class:`SafetyFilter`
 ``sca_gym/ICubReachBimanualSafe-v0``          ICubReachBimanual-v0 behind the filter
+``sca_gym/ICubReachGoal-v0``                  ICubReach-v0, goal-conditioned (dict
+                                              observations, ``compute_reward``: HER)
+``sca_gym/ICubReachBimanualGoal-v0``          ICubReachBimanual-v0, goal-conditioned
+``sca_gym/ICubReachGoalSafe-v0``              ICubReachGoal-v0 behind the filter
 ============================================  =============================================
 
 Fixed-base iCub in PyBullet, torso and both arms active (17 joints), 100 steps per
@@ -26,6 +30,9 @@ ENVS = {
     "sca_gym/ICubReachBimanual-v0": "sca_gym.envs.core:ICubReachBimanualEnv",
     "sca_gym/ICubReachSafe-v0": "sca_gym.envs.safe:make_reach_safe",
     "sca_gym/ICubReachBimanualSafe-v0": "sca_gym.envs.safe:make_bimanual_safe",
+    "sca_gym/ICubReachGoal-v0": "sca_gym.envs.goal:ICubReachGoalEnv",
+    "sca_gym/ICubReachBimanualGoal-v0": "sca_gym.envs.goal:ICubReachBimanualGoalEnv",
+    "sca_gym/ICubReachGoalSafe-v0": "sca_gym.envs.safe:make_reach_goal_safe",
 }
 
 

@@ -6,6 +6,8 @@ Spaces (float32):
 * observation: active joints normalised to [-1, 1], both hand positions (m, root
   frame), the task's targets (m) and, for one-hand reaching, which hand (one-hot).
 
+``render()`` draws the robot (links in contact red) and a green sphere at each target.
+
 Each step reports ``info["cost"] = 1.0`` when PyBullet finds a self-contact between
 non-adjacent links (Safety-Gymnasium convention; independent of the learned model),
 ``info["collided_links"]``, ``info["distance"]`` and ``info["is_success"]``.
@@ -112,6 +114,9 @@ class RobotTaskEnv(gym.Env):
             return None
         links = {name for pair in self._contacts for name in pair}
         self.robot.sim.paint(links)
+        # visual-only spheres at the targets: no collision shape, no mass, no cost
+        for i, target in enumerate(self.task.targets):
+            self.robot.sim.show_marker(f"target{i}", target)
         if self.render_mode == "rgb_array":
             return self.robot.sim.camera_image(self.width, self.height)
         return None  # the GUI shows the scene live

@@ -5,6 +5,7 @@ from __future__ import annotations
 from sca_gym.safety_filter import SafetyFilter
 
 from .core import ICubReachBimanualEnv, ICubReachEnv
+from .goal import ICubReachGoalEnv
 
 
 def _filter_kwargs(kwargs: dict) -> dict:
@@ -22,3 +23,9 @@ def make_bimanual_safe(**kwargs) -> SafetyFilter:
     """``ICubReachBimanualEnv(**kwargs)`` behind the filter."""
     filt = _filter_kwargs(kwargs)
     return SafetyFilter(ICubReachBimanualEnv(**kwargs), **filt)
+
+
+def make_reach_goal_safe(**kwargs) -> SafetyFilter:
+    """``ICubReachGoalEnv(**kwargs)`` (dict observations, for HER) behind the filter."""
+    filt = _filter_kwargs(kwargs)
+    return SafetyFilter(ICubReachGoalEnv(**kwargs), **filt)

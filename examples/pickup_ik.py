@@ -40,7 +40,8 @@ def main() -> None:
         result = ik.solve(q0, tasks)
         links = checker.collided_links(result.joints, CONTACT)
         path = save_posture_png(os.path.join(args.out, f"{name}.png"), result.q, links,
-                                robot, f"{name} SCA, box {args.box} m")
+                                robot, f"{name} SCA, box {args.box} m",
+                                box=(args.box, pickup.BOX_HALF_EXTENTS))
         print(f"{name:8s} d = {100 * pickup.hand_error(result.errors):5.2f} cm  "
               f"IK {1e3 * result.seconds:6.2f} ms  QP failures {len(result.failures)}  "
               f"collided: {', '.join(links) or 'none'}  -> {path}")

@@ -6,6 +6,8 @@ the learned self-collision boundary.
 * :class:`LearnedValidityChecker` / :class:`MeshValidityChecker`: OMPL state validity
   checkers on Gamma or on the exact meshes (numpy cores :class:`LearnedValidity`,
   :class:`MeshValidity`).
+* :class:`HybridValidity` / :class:`HybridValidityChecker`: Gamma where it is confident,
+  the exact meshes in a band around its boundary calibrated on held-out data.
 * :class:`LipschitzMotionValidator`: segments certified free with Lipschitz bounds.
 * :class:`GradientGuidedSampler`, :class:`GradientValidStateSampler` (PRM family) and
   :class:`GuidedRRTConnect` (an ``ob.Planner``): gradient-guided sampling.
@@ -38,6 +40,7 @@ def _hide_nanobind_leak_report() -> None:
 
 atexit.register(_hide_nanobind_leak_report)
 
+from .hybrid import HybridValidity, HybridValidityChecker, calibrate_bands  # noqa: E402
 from .motion import (  # noqa: E402
     BoxLipschitz,
     LipschitzMotionValidator,
@@ -58,8 +61,10 @@ from .verify import Verification, plan_verified, verify_path  # noqa: E402
 
 __all__ = [
     "PLANNERS", "PRESETS", "BoxLipschitz", "GradientGuidedSampler",
-    "GradientValidStateSampler", "GuidedRRTConnect", "JointSpaceProblem", "LearnedValidity",
+    "GradientValidStateSampler", "GuidedRRTConnect", "HybridValidity",
+    "HybridValidityChecker", "JointSpaceProblem", "LearnedValidity",
     "LearnedValidityChecker", "LipschitzMotionValidator", "MeshValidity",
     "MeshValidityChecker", "PlanResult", "SegmentCertifier", "Verification",
-    "global_lipschitz", "plan", "plan_verified", "seed_ompl", "verify_path",
+    "calibrate_bands", "global_lipschitz", "plan", "plan_verified", "seed_ompl",
+    "verify_path",
 ]

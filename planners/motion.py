@@ -17,6 +17,10 @@ without looking inside it. Pieces that are not certified are bisected; a piece s
 than ``min_length`` that still cannot be certified counts as in collision (never
 optimistic). This needs far fewer evaluations than a fixed-resolution check on long
 free segments, and it never lets a network-collided posture through.
+
+Where the native kernel is built, a segment is certified in one compiled call
+(``_native_certify.h``, the same algorithm in float64); the numpy version below is the
+fallback and the reference the tests compare it with.
 """
 
 from __future__ import annotations
@@ -24,7 +28,14 @@ from __future__ import annotations
 import numpy as np
 from ompl import base as ob
 
+from sca_gym.boundary import native
+from sca_gym.boundary.compiled import pack
 from sca_gym.boundary.fused import FusedWeights
+
+#: Gamma units added to the margin by the float64 native certifier when the validity's
+#: own Gamma is float32 (~1e-5 apart), so that it never certifies what the validity
+#: would call collided
+FLOAT32_SLACK = 1e-3
 
 
 def global_lipschitz(weights: FusedWeights, joints: np.ndarray | None = None) -> np.ndarray:
@@ -98,6 +109,12 @@ class SegmentCertifier:
         # what a fixed-resolution check at the problem's resolution would have evaluated
         self.discrete_evaluations = 0
         self.certified: list[tuple[np.ndarray, np.ndarray]] | None = None  # for tests
+        boundary = validity.boundary
+        self.native = native.certifier()
+        if self.native is not None:
+            self._packed = pack(boundary.weights.astype(np.float64))
+            self._rows = np.asarray(validity.rows, dtype=np.int64)
+            self._slack = FLOAT32_SLACK if boundary.dtype == np.float32 else 0.0
 
     def segment_valid(self, x1: np.ndarray, x2: np.ndarray) -> bool:
         """True when the network calls no posture of the segment collided (x1 is taken
@@ -105,13 +122,25 @@ class SegmentCertifier:
         self.segments += 1
         problem = self.validity.problem
         q1, q2 = problem.full(x1), problem.full(x2)
+        if self.native is not None and self.certified is None:
+            step = problem.resolution * problem.max_extent
+            self.discrete_evaluations += max(int(np.ceil(np.linalg.norm(q2 - q1) / step)), 1)
+            valid, evaluations = self.native(q1, q2, *self._packed, self._rows,
+                                             self.validity.margin + self._slack,
+                                             self.min_length)
+            self.gamma_evaluations += evaluations
+            return valid
+        return self._segment_valid_numpy(x1, q1, q2)
+
+    def _segment_valid_numpy(self, x1: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> bool:
+        problem = self.validity.problem
         delta = q2 - q1
         length = float(np.linalg.norm(delta))
+        step = problem.resolution * problem.max_extent
+        self.discrete_evaluations += max(int(np.ceil(length / step)), 1)
         if length == 0.0:
             return self.validity.valid(x1)
         u = delta / length
-        step = problem.resolution * problem.max_extent
-        self.discrete_evaluations += max(int(np.ceil(length / step)), 1)
         margin, rows = self.validity.margin, self.validity.rows
         stack = [(0.0, 1.0)]
         while stack:
@@ -135,13 +164,14 @@ class SegmentCertifier:
 
 
 class LipschitzMotionValidator(ob.MotionValidator):
-    """OMPL motion validator on :class:`SegmentCertifier`."""
+    """OMPL motion validator on the validity's ``segment_valid``: the
+    :class:`SegmentCertifier` of a learned validity, certified-then-exact for the
+    hybrid one."""
 
     def __init__(self, si: ob.SpaceInformation, validity) -> None:
         super().__init__(si)
         self.validity = validity
-        self.certifier = validity.certifier
 
     def checkMotion(self, s1, s2) -> bool:
         problem = self.validity.problem
-        return self.certifier.segment_valid(problem.to_array(s1), problem.to_array(s2))
+        return self.validity.segment_valid(problem.to_array(s1), problem.to_array(s2))

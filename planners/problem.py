@@ -172,7 +172,9 @@ class JointSpaceProblem:
             if np.any(x < self.lower - 1e-9) or np.any(x > self.upper + 1e-9):
                 bad = self.names[int(np.argmax((x < self.lower) | (x > self.upper)))]
                 raise ValueError(f"the {name} has joint {bad} outside its limits")
-            if not validity.valid(x):
+            # a validity with an exact verdict (hybrid) uses it: never refuse a query
+            # that the meshes call free
+            if not getattr(validity, "valid_exact", validity.valid)(x):
                 raise ValueError(f"the {name} posture is in collision for the "
                                  f"{validity.name} checker ({validity.describe(x)}); "
                                  "choose another, or lower the checker's margin")

@@ -115,6 +115,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
         near_band=args.near_band if args.near_band is not None else NEAR - COLLIDED,
         ratios=None if args.uniform else tuple(args.ratios), balance=args.balance,
         budget=args.budget, chunk_size=args.chunk_size, quantize=args.quantize,
+        geometry=args.geometry,
         robot=args.model)
     manifest = generate_dataset(config, args.out, workers=args.workers, backend=args.backend,
                                 ray_address=args.ray_address, progress=not args.quiet)
@@ -135,7 +136,8 @@ def cmd_study(args: argparse.Namespace) -> int:
               "(or --table to print the study)", file=sys.stderr)
         return 2
     variant = Variant(args.name, args.submodel, args.data, args.records, args.threshold,
-                      tuple(args.hidden), args.seed, args.max_minutes, args.max_epochs)
+                      tuple(args.hidden), args.seed, args.max_minutes, args.max_epochs,
+                      args.geometry)
     r = run_variant(variant, args.out, progress=not args.quiet)
     tests = ", ".join(f"{k} {m['accuracy']:.4f}" for k, m in r["tests"].items())
     print(f"submodel {args.submodel} {args.name}: train {r['train']['accuracy']:.4f}, "
@@ -332,11 +334,27 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
 
 
 def cmd_plan_queries(args: argparse.Namespace) -> int:
-    from .planners.queries import generate_queries, save_queries
+    from .planners.queries import (
+        generate_near_contact_queries,
+        generate_queries,
+        save_queries,
+    )
 
     counts = dict(zip(("arms", "upper_body", "whole_body"), args.counts, strict=True))
     robot = _robot(args)
-    out = _shipped_or_results(robot, args.out, "plan_queries.json", args.replace_shipped)
+    name = "near_contact_queries.json" if args.near_contact else "plan_queries.json"
+    out = _shipped_or_results(robot, args.out, name, args.replace_shipped)
+    if args.near_contact:
+        data = generate_near_contact_queries(robot, {k: v for k, v in counts.items() if v},
+                                             seed=args.seed, progress=not args.quiet)
+        for q in data["queries"]:
+            print(f"{q['name']:<20} start {' - '.join(q['start_closest']['pair'])} "
+                  f"{100 * q['start_closest']['distance_m']:.2f} cm, goal "
+                  f"{' - '.join(q['goal_closest']['pair'])} "
+                  f"{100 * q['goal_closest']['distance_m']:.2f} cm")
+        save_queries(data, out)
+        print(f"wrote {out}")
+        return 0
     data = generate_queries(robot, counts, seed=args.seed,
                             min_blocked=args.min_blocked, progress=not args.quiet)
     save_queries(data, out)
@@ -352,7 +370,7 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
 
     run(_robot(args), runs=args.runs, time_limit=args.time, mesh_time_limit=args.mesh_time,
         queries=args.queries, names=args.query, seed=args.seed, resolution=args.resolution,
-        out_dir=args.out_dir, progress=not args.quiet)
+        out_dir=args.out_dir, progress=not args.quiet, configs=args.configs)
     return 0
 
 
@@ -506,6 +524,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", type=int, default=50, help="max proposals per record")
     p.add_argument("--chunk-size", type=int, default=2000)
     p.add_argument("--quantize", type=int, help="snap features to 2**bits grid cells")
+    p.add_argument("--geometry", choices=("exact", "hand-hull", "hand-box"), default="exact",
+                   help="ground-truth collision geometry: exact meshes, or the hands as "
+                        "their convex hull or bounding box")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
 
@@ -575,6 +596,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-minutes", type=float, default=15.0, help="(default: %(default)s)")
     p.add_argument("--max-epochs", type=int, default=400, help="(default: %(default)s)")
     p.add_argument("--out", default="results/study", help="(default: %(default)s)")
+    p.add_argument("--geometry", choices=("exact", "hand-hull", "hand-box"), default="exact",
+                   help="ground-truth geometry of the training data (the held-out "
+                        "postures are relabelled in it)")
     p.add_argument("--table", action="store_true", help="print the table of OUT and exit")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_study)
@@ -668,6 +692,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mesh-time", type=float, default=30.0, help="budget per run, mesh (s)")
     p.add_argument("--queries", help="queries JSON (default: the committed ones)")
     p.add_argument("--query", nargs="*", help="only these query names")
+    p.add_argument("--configs", nargs="+", choices=("learned", "learned-guided", "mesh",
+                                                    "hybrid"),
+                   help="checker configurations to run (default: all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resolution", type=float, default=0.01,
                    help="path verification step (rad)")
@@ -683,8 +710,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-blocked", type=float, default=0.1,
                    help="least share of the straight line in collision")
     p.add_argument("--out", help="output JSON (default: results/plan_queries.json)")
+    p.add_argument("--near-contact", action="store_true",
+                   help="near-contact queries instead: start and goal 1-3 cm from the body "
+                        "by the meshes, a hand or forearm in the closest pair (counts: "
+                        "arms, upper body, whole body; e.g. --counts 6 4 0)")
     p.add_argument("--replace-shipped", action="store_true",
-                   help="write over the shipped plan_queries.json (without --out)")
+                   help="write over the shipped plan_queries.json / "
+                        "near_contact_queries.json (without --out)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plan_queries)
 

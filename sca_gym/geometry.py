@@ -9,6 +9,12 @@ the one before it in the sense of the distance lower bounds they give:
 * the convex hull (``fcl.Convex``): hull distance ``<= d_mesh``, since hulls contain
   the meshes;
 * the full triangle mesh (``fcl.BVHModel``, OBBRSS): the exact distance.
+
+The *geometry* of the ground truth is a declared choice (:data:`GEOMETRIES`): the exact
+meshes (the default, the truth of record), or the hands replaced by an envelope of
+their own mesh, as in the paper authors' mesh set, whose hands are 8-vertex boxes:
+its convex hull, or its bounding box in the hand frame. Both envelopes contain the
+hand mesh, so they are conservative: a posture free for them is free for the meshes.
 """
 
 from __future__ import annotations
@@ -20,6 +26,22 @@ import numpy as np
 import trimesh
 
 from .robot import ICub
+
+#: ground-truth geometries: name -> what the hand links become
+GEOMETRIES = {
+    "exact": "every link as its triangle mesh",
+    "hand-hull": "the hands as the convex hull of their mesh (fingers included)",
+    "hand-box": "the hands as the bounding box of their mesh in the hand frame (8 vertices, "
+                "as the authors' hands; fingers included, so conservative)",
+}
+HAND_LINKS = ("l_hand", "r_hand")
+
+
+def check_geometry(geometry: str) -> str:
+    if geometry not in GEOMETRIES:
+        raise ValueError(f"unknown collision geometry {geometry!r}; one of "
+                         f"{sorted(GEOMETRIES)}")
+    return geometry
 
 
 @dataclass
@@ -57,8 +79,19 @@ class LinkGeometry:
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
-def load_link_geometry(robot: ICub) -> dict[str, LinkGeometry]:
-    """One :class:`LinkGeometry` per collision link of ``robot``, keyed by link name."""
+def _envelope(mesh: trimesh.Trimesh, geometry: str) -> trimesh.Trimesh:
+    if geometry == "hand-hull":
+        return mesh.convex_hull
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    box = trimesh.creation.box(extents=hi - lo)
+    box.apply_translation(0.5 * (lo + hi))
+    return box
+
+
+def load_link_geometry(robot: ICub, geometry: str = "exact") -> dict[str, LinkGeometry]:
+    """One :class:`LinkGeometry` per collision link of ``robot``, keyed by link name, in
+    the ground-truth ``geometry`` (:data:`GEOMETRIES`)."""
+    check_geometry(geometry)
     parts: dict[str, list[trimesh.Trimesh]] = {}
     for geom in robot.collision_geometry:
         if geom.kind == "mesh":
@@ -71,6 +104,8 @@ def load_link_geometry(robot: ICub) -> dict[str, LinkGeometry]:
     out = {}
     for name, meshes in parts.items():
         mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+        if geometry != "exact" and name in HAND_LINKS:
+            mesh = _envelope(mesh, geometry)
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         faces = np.asarray(mesh.faces, dtype=np.int64)
         hull = mesh.convex_hull

@@ -38,6 +38,7 @@ import numpy as np
 
 from .checks import check_number
 from .collision_pairs import load_pairs
+from .geometry import check_geometry
 from .labels import COLLIDED, NEAR, classify
 from .pair_bounds import load_tables
 from .robot import ICub
@@ -59,17 +60,22 @@ class MeshChecker:
         cutoff: distances at or above it need not be exact (see the module docs).
         tables: certified distance tables of two-joint pairs
             (:mod:`sca_gym.pair_bounds`) used by labels: a file, None for the shipped
-            one (if any), or False for none.
+            one (if any), or False for none. Exact geometry only.
+        geometry: the ground truth's collision geometry (:data:`sca_gym.geometry.
+            GEOMETRIES`): "exact" meshes, or hands as envelopes ("hand-hull",
+            "hand-box").
     """
 
     def __init__(self, robot: ICub | None = None, pairs_file: str | None = None,
                  cascade: bool = True, cutoff: float = NEAR,
-                 tables: str | bool | None = None) -> None:
+                 tables: str | bool | None = None, geometry: str = "exact") -> None:
         self.robot = robot or ICub()
+        self.geometry = check_geometry(geometry)
         self.pairs = load_pairs(self.robot, pairs_file)
-        self.tables = {} if tables is False else load_tables(
+        # the certified tables hold exact-mesh distances: no use for another geometry
+        self.tables = {} if tables is False or geometry != "exact" else load_tables(
             self.robot, tables if isinstance(tables, str) else None)
-        self.scene = CollisionScene(self.robot)
+        self.scene = CollisionScene(self.robot, geometry=geometry)
         self.cascade = cascade
         self.cutoff = (check_number("cutoff", cutoff, positive=True, allow_inf=True)
                        if cascade else math.inf)

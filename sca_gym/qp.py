@@ -170,13 +170,15 @@ def _kernels() -> dict:
         @numba.njit(cache=True, nogil=True)
         def first_round(A_eq, b_eq, C, d, lower, upper, working, last_x,
                         bounds):  # pragma: no cover - compiled
-            """``first_set`` and the first round's ``daqp_arrays`` in one call."""
+            """The first non-finite row of C, d (-1: none), then ``first_set`` and the
+            first round's ``daqp_arrays``, in one call."""
+            bad = nonfinite_row(C, d)
             candidate, use = first_set(C, d, lower, upper, working, last_x)
             A, bu, bl, sense = daqp_arrays(A_eq, b_eq, C, d, lower, upper, use, bounds,
                                            working)
-            return candidate, use, A, bu, bl, sense
+            return bad, candidate, use, A, bu, bl, sense
 
-        _KERNELS = {"implied": implied, "nonfinite_row": nonfinite_row, "daqp_arrays": daqp_arrays,
+        _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays,
                     "first_round": first_round, "check": check, "bound_sense": bound_sense}
     return _KERNELS
 
@@ -196,15 +198,20 @@ class QPSolver:
         """Solve; ValueError when a row of ``C x <= d`` is not finite."""
         C = np.asarray(C, dtype=float).reshape(-1, len(g))
         d = np.asarray(d, dtype=float)
-        bad = _kernels()["nonfinite_row"](C, d) if len(d) else -1
-        if bad >= 0:
-            raise ValueError(f"QP constraint row {bad} is not finite (C {C[bad].tolist()[:4]}"
-                             f"..., d {d[bad]}): Gamma or its gradient is NaN or inf; check "
-                             "the model's weights and the margin")
+        finite = np.isfinite(C).all(axis=1) & np.isfinite(d)
+        if not finite.all():
+            nonfinite_rows(C, d, int(np.argmin(finite)))
         return self._solve(H, g, A_eq, b_eq, C, d, lower, upper, context)
 
     def _solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context):  # pragma: no cover
         raise NotImplementedError
+
+
+def nonfinite_rows(C: np.ndarray, d: np.ndarray, row: int) -> None:
+    """The error for a constraint row that is not finite (never an unconstrained step)."""
+    raise ValueError(f"QP constraint row {row} is not finite (C {C[row].tolist()[:4]}..., "
+                     f"d {d[row]}): Gamma or its gradient is NaN or inf; check the model's "
+                     "weights and the margin")
 
 
 _COLD = (np.zeros(0, dtype=bool), np.zeros(0), np.zeros(0, dtype=np.int32))  # no memory
@@ -249,15 +256,18 @@ class DAQPSolver(QPSolver):
         self._warm: dict[str | None, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.rounds = 0  #: DAQP solves in the last call (1 when the working set was right)
 
-    def _solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
+    def solve(self, H, g, A_eq, b_eq, C, d, lower, upper, context=None):
+        # the row check rides in the first round's compiled call (one call, not two)
         n = len(g)
         A_eq = np.asarray(A_eq, dtype=float).reshape(-1, n)
         b_eq = np.asarray(b_eq, dtype=float)
         C = np.asarray(C, dtype=float).reshape(-1, n)
         d = np.asarray(d, dtype=float)
         working, last_x, bounds = self._warm.get(context, self._warm.get(None, _COLD))
-        candidate, use, A, bu, bl, sense = self._first_round(
+        bad, candidate, use, A, bu, bl, sense = self._first_round(
             A_eq, b_eq, C, d, lower, upper, working, last_x, bounds)
+        if bad >= 0:
+            nonfinite_rows(C, d, bad)
         self.rounds = 0
         while True:
             self.rounds += 1

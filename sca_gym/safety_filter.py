@@ -72,6 +72,8 @@ class SafetyFilter(gym.ActionWrapper):
         self._H = 2.0 * np.eye(n)
         self._no_eq = (np.zeros((0, n)), np.zeros(0))
         self.last_info: dict = {}
+        if hasattr(base, "compute_reward"):  # goal-conditioned envs: HER reads it here
+            self.compute_reward = base.compute_reward
 
     def action(self, action):
         shape = self.action_space.shape

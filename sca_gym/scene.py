@@ -37,9 +37,11 @@ def _transform(pose: np.ndarray) -> fcl.Transform:
 class CollisionScene:
     """The collision links of ``robot`` placed at a posture (fixed base)."""
 
-    def __init__(self, robot: ICub, links: Sequence[str] | None = None) -> None:
+    def __init__(self, robot: ICub, links: Sequence[str] | None = None,
+                 geometry: str = "exact") -> None:
         self.robot = robot
-        geometry = load_link_geometry(robot)
+        self.geometry = geometry
+        geometry = load_link_geometry(robot, geometry)
         self.links: tuple[str, ...] = tuple(links or robot.collision_links)
         self.index = {name: i for i, name in enumerate(self.links)}
         geoms = [geometry[name] for name in self.links]

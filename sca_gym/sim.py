@@ -28,6 +28,8 @@ with silenced():  # pybullet prints its build time on import
     import pybullet
 
 RED = (1.0, 0.0, 0.0, 1.0)
+TARGET = (0.1, 0.75, 0.2, 0.9)  #: target markers: green
+BOX = (0.85, 0.6, 0.2, 1.0)  #: the pick-up box
 LIGHT = (0.85, 0.85, 0.85, 1.0)
 DARK = (0.35, 0.4, 0.45, 1.0)
 #: Camera framing the whole robot from its front-left (metres, degrees), base at rest.
@@ -77,6 +79,7 @@ class ICubSim:
             pybullet.changeVisualShape(self.body, shape[1], rgbaColor=list(
                 self._default_rgba[shape[1]]), physicsClientId=c)
         self._painted: set[int] = set()
+        self._markers: dict[str, int] = {}
 
     @staticmethod
     def _adjacency(parent: dict[int, int | None], skip: int) -> set[tuple[int, int]]:
@@ -139,6 +142,34 @@ class ICubSim:
                                        physicsClientId=self.client)
         self._painted = wanted
 
+    def show_marker(self, name: str, position: Sequence[float], *, radius: float = 0.03,
+                    half_extents: Sequence[float] | None = None,
+                    rgba: Sequence[float] = TARGET) -> None:
+        """Place the visual-only marker ``name`` at ``position`` (3,) m, world frame: a
+        sphere of ``radius``, or a box of ``half_extents``. Made on first use; it has no
+        collision shape and no mass, so no contact query and no physics sees it."""
+        c = self.client
+        body = self._markers.get(name)
+        if body is None:
+            if half_extents is None:
+                shape = pybullet.createVisualShape(pybullet.GEOM_SPHERE, radius=radius,
+                                                   rgbaColor=list(rgba), physicsClientId=c)
+            else:
+                shape = pybullet.createVisualShape(pybullet.GEOM_BOX,
+                                                   halfExtents=list(half_extents),
+                                                   rgbaColor=list(rgba), physicsClientId=c)
+            body = self._markers[name] = pybullet.createMultiBody(
+                baseMass=0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=shape,
+                basePosition=list(map(float, position)), physicsClientId=c)
+        else:
+            pybullet.resetBasePositionAndOrientation(body, list(map(float, position)),
+                                                     [0, 0, 0, 1], physicsClientId=c)
+
+    @property
+    def markers(self) -> dict[str, int]:
+        """PyBullet body ids of the markers shown so far, by name."""
+        return dict(self._markers)
+
     def camera_image(self, width: int = 480, height: int = 480,
                      camera: dict | None = None) -> np.ndarray:
         """RGB frame (height, width, 3) uint8 from the CPU renderer."""
@@ -161,8 +192,11 @@ class ICubSim:
 
 def save_posture_png(path: str, q: np.ndarray, highlight: Iterable[str] = (),
                      robot: ICub | None = None, title: str | None = None,
-                     sim: ICubSim | None = None) -> str:
-    """Render posture ``q`` with the ``highlight`` links (URDF names) in red to a PNG.
+                     sim: ICubSim | None = None,
+                     box: tuple[Sequence[float], Sequence[float]] | None = None) -> str:
+    """Render posture ``q`` with the ``highlight`` links (URDF names) in red to a PNG;
+    ``box = (centre, half_extents)`` (m, world frame) draws a box there (the pick-up
+    box).
 
     ``q`` is (29,) joints with the base at rest, or a floating-base configuration (36,)
     (base position, quaternion x y z w, joints) as the IK returns; the camera then
@@ -186,6 +220,8 @@ def save_posture_png(path: str, q: np.ndarray, highlight: Iterable[str] = (),
             sim.set_base(base[:3], base[3:7])
         sim.set_posture(sim.robot.check_posture(q, clip=True))
         sim.paint(highlight)
+        if box is not None:
+            sim.show_marker("box", box[0], half_extents=box[1], rgba=BOX)
         image = sim.camera_image(camera=camera)
     finally:
         if own:

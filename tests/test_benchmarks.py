@@ -128,3 +128,21 @@ def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and (tmp_path / "b.db").stat().st_size > 0
     assert "RRTConnect median solve time" in capsys.readouterr().out
+    # the reported times are OMPL's own, read back from the same runs' log
+    import sqlite3
+
+    from sca_gym.benchmarks.ompl_log import read_log
+
+    db = sqlite3.connect(tmp_path / "b.db")
+    arena = dict(db.execute("SELECT plannerConfigs.name, runs.time FROM runs JOIN "
+                            "plannerConfigs ON runs.plannerid = plannerConfigs.id"))
+    logged = read_log(str(log))
+    learned = [r for r in report["runs_detail"] if r["config"] == "learned"]
+    for rec in learned:
+        assert rec["solve_time"] == logged[rec["planner"]][0]["time"]
+        assert rec["simplification_time"] == logged[rec["planner"]][0]["simplification time"]
+    assert arena["geometric_RRTConnect"] == pytest.approx(
+        next(r["solve_time"] for r in learned if r["planner"] == "RRTConnect"))
+    s = report["summary"]["learned/RRTConnect"]
+    assert s["median_total_s"] == pytest.approx(s["median_solve_s"]
+                                                + s["median_simplification_s"])

@@ -1,6 +1,7 @@
 """Gymnasium reaching envs in PyBullet and the learned SafetyFilter."""
 
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -165,3 +166,91 @@ def test_compiled_filter_step_matches_the_numpy_path(boundary):
             plain.last_info["min_gamma"], abs=1e-3)
         statuses.add(compiled.last_info["solver_status"])
     assert "rows inactive" in statuses and len(statuses) > 1
+
+
+def test_render_shows_the_targets_without_touching_physics_or_cost():
+    import pybullet
+
+    env = gym.make("sca_gym/ICubReachBimanual-v0", render_mode="rgb_array")
+    obs, info = env.reset(seed=3)
+    sim = env.unwrapped.robot.sim
+    contacts = sim.self_contacts()
+    frame = env.render()
+    assert set(sim.markers) == {"target0", "target1"}
+    for i, body in enumerate(sim.markers.values()):
+        position = pybullet.getBasePositionAndOrientation(body, physicsClientId=sim.client)[0]
+        np.testing.assert_allclose(position, env.unwrapped.task.targets[i], atol=1e-6)
+        assert pybullet.getCollisionShapeData(body, -1, physicsClientId=sim.client) == ()
+    assert sim.self_contacts() == contacts
+    green = (frame[..., 1] > 150) & (frame[..., 0] < 80) & (frame[..., 2] < 100)
+    assert green.sum() > 20  # the spheres are in the picture
+    obs2, info2 = env.reset(seed=3)
+    np.testing.assert_array_equal(obs, obs2)
+    assert info2["cost"] == info["cost"]
+    env.render()  # markers move with the new targets, none is added
+    assert len(sim.markers) == 2
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["sca_gym/ICubReachGoal-v0",
+                                    "sca_gym/ICubReachBimanualGoal-v0",
+                                    "sca_gym/ICubReachGoalSafe-v0"])
+def test_goal_conditioned_envs_pass_both_checkers_and_reward_consistently(env_id):
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped)
+        # SB3's checker calls compute_reward on the object it is given, which
+        # gymnasium 1.x wrappers (TimeLimit) no longer forward: give it the env itself
+        inner = env.env
+        while not hasattr(inner, "compute_reward"):
+            inner = inner.env
+        sb3_check_env(inner)
+    obs, _ = env.reset(seed=1)
+    assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
+    base = env.unwrapped
+    for _ in range(3):
+        obs, reward, terminated, _, info = env.step(env.action_space.sample())
+        assert reward == pytest.approx(base.compute_reward(obs["achieved_goal"],
+                                                           obs["desired_goal"], info),
+                                       abs=1e-5)
+    # vectorised over a batch, as HER relabels
+    a = np.stack([obs["achieved_goal"]] * 4)
+    d = np.stack([obs["desired_goal"], obs["achieved_goal"], obs["desired_goal"],
+                  obs["achieved_goal"]])
+    r = base.compute_reward(a, d, [info] * 4)
+    assert r.shape == (4,) and r[1] == 0.0 and r[0] == pytest.approx(reward, abs=1e-5)
+    env.close()
+
+
+def test_sac_with_her_trains_on_the_goal_env():
+    from stable_baselines3 import SAC, HerReplayBuffer
+
+    env = gym.make("sca_gym/ICubReachGoal-v0")
+    model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer,
+                replay_buffer_kwargs={"n_sampled_goal": 4,
+                                      "goal_selection_strategy": "future"},
+                learning_starts=100, batch_size=32, seed=0, verbose=0)
+    model.learn(300)
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+    assert model.replay_buffer.size() > 0
+    env.close()
+
+
+def test_the_training_example_logs_evaluations_and_saves_the_model(tmp_path):
+    import json
+    import runpy
+
+    train = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "train.py"))
+    report = train["main"](["--algo", "sac", "--env", "sca_gym/ICubReachSafe-v0",
+                            "--timesteps", "300", "--eval-freq", "150", "--eval-episodes",
+                            "1", "--n-envs", "2", "--out", str(tmp_path), "--no-progress"])
+    curve = json.loads((tmp_path / "curve.json").read_text())
+    assert [c["timesteps"] for c in curve][:2] == [150, 300]
+    assert {"success_rate", "return", "collision_steps_per_episode"} <= set(curve[0])
+    assert (tmp_path / "model.zip").exists() and (tmp_path / "eval.json").exists()
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0]
+    assert "eval/success_rate" in header and "eval/cost_steps" in header
+    assert report["n_envs"] == 2

@@ -18,6 +18,7 @@ from sca_gym.planners import (
 )
 from sca_gym.planners.queries import load_queries
 
+from sca_gym.boundary import native
 from sca_gym.postures import posture
 from sca_gym.silence import silenced
 
@@ -199,6 +200,31 @@ def test_certified_intervals_hold_no_collided_posture(arms, learned):
     assert checked > 100
     # Far fewer network evaluations than a check at the problem's resolution.
     assert certifier.gamma_evaluations < certifier.discrete_evaluations
+
+
+@pytest.mark.skipif(native.certifier() is None, reason="native kernel not built")
+def test_native_certifier_agrees_with_numpy_and_never_passes_a_collided_posture(arms,
+                                                                              learned):
+    rng = np.random.default_rng(7)
+    certifier = learned.certifier
+    verdicts = {True: 0, False: 0}
+    for _ in range(60):
+        a = arms.lower + rng.random(arms.dim) * (arms.upper - arms.lower)
+        if not learned.valid(a):
+            continue
+        b = np.clip(a + rng.normal(scale=0.3, size=arms.dim), arms.lower, arms.upper)
+        ours = certifier.segment_valid(a, b)
+        reference = certifier._segment_valid_numpy(a, arms.full(a), arms.full(b))
+        assert ours == reference
+        verdicts[ours] += 1
+        if ours:  # densely: no posture of a certified segment is collided for Gamma
+            t = np.linspace(0, 1, 200)[:, None]
+            q = arms.full(a + t * (b - a))
+            assert learned.boundary.gamma(q)[:, learned.rows].min() > learned.margin
+    assert verdicts[True] > 5 and verdicts[False] > 5
+    with pytest.raises(ValueError, match="NaN"):
+        certifier.native(np.full(29, np.nan), np.zeros(29), *certifier._packed,
+                         certifier._rows, 2.0, 1e-3)
 
 
 def test_verify_path_finds_a_planted_collision(robot, checker):

@@ -117,7 +117,8 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
                 title = (f"box {i} at {np.round(box, 3).tolist()} m: {label} SCA, "
                          + (f"collided: {', '.join(links)}" if links else "collision-free"))
                 path = os.path.join(pictures, f"ik_box{i}_{label}.png")
-                paths.append(save_posture_png(path, q, links, robot, title, sim=sim))
+                paths.append(save_posture_png(path, q, links, robot, title, sim=sim,
+                                              box=(box, pickup.BOX_HALF_EXTENTS)))
         finally:
             sim.close()
         report["pictures"] = paths

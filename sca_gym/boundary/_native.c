@@ -102,8 +102,9 @@
  * H2, H3, J, then K used-joint counts and K x W joint indices): sizes that match each
  * other and the arrays, widths within MAX_WIDTH and multiples of 8 (the kernels' tiles),
  * counts within W and indices within J. So an edited or mismatched pair is an error,
- * never a read past an array. Sets TypeError or ValueError otherwise. */
-static int packing_matches(PyArrayObject *p, PyArrayObject *ints) {
+ * never a read past an array (the single-posture kernel also checks the indices as it
+ * reads them, for its numba callers). Sets TypeError or ValueError otherwise. */
+static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
     const int64_t K = iv[0], W = iv[1], n1 = iv[2], n2 = iv[3], n3 = iv[4], J = iv[5];
     for (int i = 1; i < 5; i++)
@@ -122,6 +123,7 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints) {
                         "params and ints are not a packing of compiled.pack (sizes differ)");
         return 0;
     }
+    if (!indices) return 1; /* the single-posture kernel checks them as it reads them */
     for (int64_t k = 0; k < K; k++)
         if (iv[6 + k] < 0 || iv[6 + k] > W) {
             PyErr_SetString(PyExc_ValueError, "packed ints: a used-joint count exceeds W");
@@ -137,8 +139,9 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints) {
 
 /* The dtype of packed weights (NPY_FLOAT32 or NPY_FLOAT64) when params and ints are
  * contiguous arrays of compiled.pack's dtypes and sizes; 0 with TypeError otherwise. One
- * check for every entry point that takes them (gamma, gamma_batch, Rows). */
-static int packed_weights(PyObject *params, PyObject *ints) {
+ * check for every entry point that takes them (gamma, gamma_batch, Rows, certify); with
+ * indices, also the index table (kernels that do not check what they read). */
+static int packed_weights(PyObject *params, PyObject *ints, int indices) {
     if (!PyArray_Check(params) || !PyArray_Check(ints) ||
         !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)params) ||
         !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)ints)) {
@@ -152,7 +155,7 @@ static int packed_weights(PyObject *params, PyObject *ints) {
         PyErr_SetString(PyExc_TypeError, "params must be float32 or float64, ints int64");
         return 0;
     }
-    return packing_matches(p, iv) ? type : 0;
+    return packing_matches(p, iv, indices) ? type : 0;
 }
 
 /* The Python entry point, for callers outside numba: a numba dispatch and its boxing
@@ -166,7 +169,7 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
         PyErr_SetString(PyExc_TypeError, "gamma(q, params, ints, grad) takes 4 arguments");
         return NULL;
     }
-    const int type = packed_weights(args[1], args[2]);
+    const int type = packed_weights(args[1], args[2], 0);
     if (!type) return NULL;
     PyArrayObject *p = (PyArrayObject *)args[1], *ints = (PyArrayObject *)args[2];
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
@@ -220,6 +223,7 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
 
 #include "_native_rows.h"
 #include "_native_batch.h"
+#include "_native_certify.h"
 
 /* gamma_batch(q, params, ints, out): Gamma of float32 postures q (N, J), finite and
  * C-contiguous, into out (N, K) float32; the GIL is released, so that threads can split a
@@ -230,7 +234,7 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
         PyErr_SetString(PyExc_TypeError, "gamma_batch(q, params, ints, out) takes 4 arguments");
         return NULL;
     }
-    const int type = packed_weights(args[1], args[2]);
+    const int type = packed_weights(args[1], args[2], 1);
     if (!type) return NULL;
     for (int i = 0; i < 4; i += 3)
         if (type != NPY_FLOAT32 || !PyArray_Check(args[i]) ||
@@ -265,6 +269,9 @@ static PyMethodDef methods[] = {
      "gamma(q, params, ints, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)"},
     {"gamma_batch", (PyCFunction)(void (*)(void))py_gamma_batch, METH_FASTCALL,
      "gamma_batch(q, params, ints, out): Gamma of float32 postures q (N, J) into out (N, K)"},
+    {"certify", (PyCFunction)(void (*)(void))py_certify, METH_FASTCALL,
+     "certify(q1, q2, params, ints, rows, margin, min_length) -> (valid, evaluations): "
+     "the segment q1-q2 certified free for the submodels rows (see _native_certify.h)"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {

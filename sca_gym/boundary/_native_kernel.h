@@ -117,17 +117,17 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
     for (int t = 0; t < J; t++)
         if (!isfinite(q[t])) return 0;
     if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
-    /* numba callers reach this without the entry points' packing check: never index
-     * q or out with a joint it does not have (~1 % of a call) */
-    for (long t = 0; t < (long)K * W; t++)
-        if ((uint64_t)used[t] >= (uint64_t)J) return -1;
-    for (int k = 0; k < K; k++)
-        if ((uint64_t)n_used[k] > (uint64_t)W) return -1;
     const T *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + K * n1,
             *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + K * n2, *b3 = w3 + (long)K * n2 * n3,
             *wo = b3 + K * n3, *bo = wo + K * n3;
     T x[MAX_WIDTH] ALIGN, h1[MAX_WIDTH] ALIGN, h2[MAX_WIDTH] ALIGN, h3[MAX_WIDTH] ALIGN,
       g1[MAX_WIDTH] ALIGN, g2[MAX_WIDTH] ALIGN, g3[MAX_WIDTH] ALIGN;
+    /* Numba callers reach this without an entry point's packing check: refuse an index
+     * outside q or a count above W before reading any (one vectorised pass). */
+    uint64_t bad = 0;
+    for (long t = 0; t < (long)K * W; t++) bad |= (uint64_t)used[t] >= (uint64_t)J;
+    for (int k = 0; k < K; k++) bad |= (uint64_t)n_used[k] > (uint64_t)W;
+    if (bad) return -1;
     for (int k = 0; k < K; k++) {
         const T *w1k = w1 + (long)k * W * n1, *w2k = w2 + (long)k * n1 * n2,
                 *w3k = w3 + (long)k * n2 * n3, *wok = wo + k * n3;

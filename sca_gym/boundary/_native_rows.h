@@ -223,7 +223,7 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
     if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOddp", names, &params, &ints,
                                      &columns_obj, &margin, &exp_floor, &threaded))
         return -1;
-    const int type = packed_weights(params, ints);
+    const int type = packed_weights(params, ints, 1);
     if (!type) return -1;
     PyArrayObject *p = (PyArrayObject *)params, *iv_arr = (PyArrayObject *)ints;
     const int64_t *iv = (const int64_t *)PyArray_DATA(iv_arr);

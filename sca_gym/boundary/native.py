@@ -60,6 +60,17 @@ def rows(params, ints, columns, margin: float, exp_floor: float, threaded: bool)
     return _native.Rows(params, ints, columns, margin, exp_floor, threaded)
 
 
+def certifier():
+    """The native segment certifier ``certify(q1, q2, params, ints, rows, margin,
+    min_length) -> (valid, evaluations)`` (``_native_certify.h``; float64 packed
+    weights), or None where the kernel is not built or switched off."""
+    if entry() is None:
+        return None
+    from . import _native
+
+    return _native.certify
+
+
 def functions() -> tuple | None:
     """``(gamma_f32, gamma_f64)`` as numba external functions, or None where the library
     is missing or switched off with ``SCA_GYM_NATIVE=0``."""

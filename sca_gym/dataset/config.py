@@ -50,6 +50,9 @@ class DatasetConfig:
         quantize: None, or bits per feature: proposals are snapped to a grid of
             ``2**bits`` cell centres (compact, exact test sets).
         robot: icub-models model name.
+        geometry: the ground truth's collision geometry (:data:`sca_gym.geometry.
+            GEOMETRIES`); left out of :meth:`to_dict` (and so of :attr:`key`) when
+            "exact", so that datasets made before the choice existed keep their key.
     """
 
     submodel: int
@@ -65,8 +68,12 @@ class DatasetConfig:
     chunk_size: int = 2000
     quantize: int | None = None
     robot: str = DEFAULT_MODEL
+    geometry: str = "exact"
 
     def __post_init__(self) -> None:
+        from ..geometry import check_geometry
+
+        check_geometry(self.geometry)
         submodel(self.submodel)  # raises for unknown numbers
         if not isinstance(self.size, int) or self.size <= 0:
             raise ValueError(f"size must be a positive integer of records, got {self.size!r}")
@@ -122,6 +129,8 @@ class DatasetConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["ratios"] = list(self.ratios) if self.ratios is not None else None
+        if d["geometry"] == "exact":
+            del d["geometry"]
         return d
 
     @classmethod
@@ -143,5 +152,5 @@ class DatasetConfig:
 
     def differences(self, other: DatasetConfig) -> list[str]:
         """Human-readable ``field: ours != theirs`` for every differing field."""
-        a, b = self.to_dict(), other.to_dict()
+        a, b = asdict(self), asdict(other)
         return [f"{k}: {b[k]!r} != {a[k]!r}" for k in a if a[k] != b[k]]

@@ -44,13 +44,14 @@ from .store import (
 
 BACKENDS = ("local", "ray")
 LOCK = ".lock"  #: the generator's lock file in a dataset folder
-_CHECKERS: dict[str, MeshChecker] = {}  # one FCL scene per process and robot model
+_CHECKERS: dict[tuple[str, str], MeshChecker] = {}  # one FCL scene per process, model
+# and geometry
 
 
-def _checker(model: str) -> MeshChecker:
-    if model not in _CHECKERS:
-        _CHECKERS[model] = MeshChecker(ICub(model))
-    return _CHECKERS[model]
+def _checker(model: str, geometry: str = "exact") -> MeshChecker:
+    if (model, geometry) not in _CHECKERS:
+        _CHECKERS[model, geometry] = MeshChecker(ICub(model), geometry=geometry)
+    return _CHECKERS[model, geometry]
 
 
 def make_chunk(config: dict, index: int) -> dict:
@@ -58,7 +59,7 @@ def make_chunk(config: dict, index: int) -> dict:
     from .sampler import generate_chunk
 
     cfg = DatasetConfig.from_dict(config)
-    return generate_chunk(cfg, index, _checker(cfg.robot))
+    return generate_chunk(cfg, index, _checker(cfg.robot, cfg.geometry))
 
 
 def _manifest(config: DatasetConfig, robot: ICub, checker_pairs: list) -> dict:
@@ -70,6 +71,7 @@ def _manifest(config: DatasetConfig, robot: ICub, checker_pairs: list) -> dict:
         "config_key": config.key,
         "thresholds_m": {"collided": config.margin, "near": config.near},
         "robot": {"model": robot.model_name, "hash": robot.model_hash},
+        "geometry": config.geometry,
         "code_version": code_version(),
         "joints": list(sm.joints),
         "held_posture": "zero (ICub.zero: 0 rad, elbows at their 15 deg lower limit)",

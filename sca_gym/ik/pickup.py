@@ -19,6 +19,8 @@ from ..postures import posture
 from ..robot import ICub
 from .tasks import HARD, Task, com_task, orientation_task, position_task
 
+#: Half extents of the drawn box (m): as wide as the hands' targets are apart (+/- 0.1 m in y)
+BOX_HALF_EXTENTS = (0.05, 0.1, 0.05)
 #: Box centre range in the ground frame, (low, high) per axis, metres: the paper's.
 BOX_RANGE = ((0.05, 0.25), (-0.25, 0.0), (0.0, 0.2))
 HAND_OFFSET = 0.1

@@ -135,7 +135,7 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
 
 def merge_reports(paths: list[str], out_dir: str) -> dict:
     """One report from several ``report.json`` files run with the same settings (the
-    protocol split over cores or sessions: one run per method or per submodel range);
+    protocol split over cores or runs: one run per method or per submodel range);
     write ``report.json`` and ``tables.md`` (with every method found) to ``out_dir``.
 
     Raises ValueError on differing settings, or on a submodel and method present in two

@@ -12,6 +12,11 @@ Metrics, for a truth threshold t (the variant's collided threshold) and Gamma = 
   collided), as in the model cards;
 * the accuracy per distance bucket: collided (d < t), near (t <= d < 5 cm), free
   (d >= 5 cm), which says where a network errs.
+
+A variant with another ground-truth geometry (hands as envelopes) is trained on data
+labelled in that geometry and judged on the same held-out postures relabelled in it
+(:func:`relabelled`, cached beside the results), and also against the exact meshes
+(``tests_vs_exact``): how conservative the envelope is.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ class Variant:
     seed: int = 0
     max_minutes: float = 15.0
     max_epochs: int = 400
+    geometry: str = "exact"
 
 
 def bucket_metrics(gamma: np.ndarray, distance: np.ndarray, threshold: float,
@@ -76,6 +82,30 @@ def held_out_sets(number: int, root: str | None = None) -> dict[str, str]:
     return {k: v for k, v in sets.items() if os.path.exists(v)}
 
 
+def relabelled(test: str, number: int, geometry: str, cache: str) -> np.ndarray:
+    """Distances (N,) of the postures of held-out set ``test`` in ``geometry``, exact
+    enough for its labels at 1 cm and 5 cm (cached as an npz in ``cache``)."""
+    from ..dataset import load_dataset
+    from ..dataset.sampler import submodel_postures
+    from ..io import read_npz, write_npz
+    from ..mesh_checker import MeshChecker
+    from ..robot import ICub
+    from ..submodels import submodel
+
+    path = os.path.join(cache, f"labels-{geometry}-{os.path.basename(test)}".removesuffix(
+        ".npz") + ".npz")
+    if os.path.exists(path):
+        return read_npz(path)["distance"]
+    data = load_dataset(test)
+    robot = ICub(data.config.robot)
+    checker = MeshChecker(robot, geometry=geometry)
+    q = submodel_postures(robot, submodel(number), data.features)
+    d = np.array([checker.query(row, [number], levels=(0.01, NEAR))[0][0] for row in q])
+    os.makedirs(cache, exist_ok=True)
+    write_npz(path, distance=d.astype(np.float32))
+    return d
+
+
 def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
     """Train ``variant`` and evaluate it on :func:`held_out_sets`; writes and returns its
     result (an existing result file is returned as it is: the study resumes)."""
@@ -89,6 +119,9 @@ def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
     if data.config.submodel != variant.submodel:
         raise ValueError(f"{variant.data} holds submodel {data.config.submodel}, not "
                          f"{variant.submodel}")
+    if data.config.geometry != variant.geometry:
+        raise ValueError(f"{variant.data} is labelled in geometry {data.config.geometry!r}, "
+                         f"the variant asks for {variant.geometry!r}")
     n = len(data) if variant.records is None else variant.records
     if n > len(data):
         raise ValueError(f"{variant.data} holds {len(data)} records, fewer than {n}")
@@ -108,8 +141,14 @@ def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
               "tests": {}}
     for kind, test in held_out_sets(variant.submodel).items():
         t = load_dataset(test)
-        result["tests"][kind] = bucket_metrics(network.gamma(t.features), t.distance,
-                                               variant.threshold)
+        gamma = network.gamma(t.features)
+        if variant.geometry == "exact":
+            result["tests"][kind] = bucket_metrics(gamma, t.distance, variant.threshold)
+            continue
+        d = relabelled(test, variant.submodel, variant.geometry, out)
+        result["tests"][kind] = bucket_metrics(gamma, d, variant.threshold)
+        result.setdefault("tests_vs_exact", {})[kind] = bucket_metrics(
+            gamma, t.distance, variant.threshold)
     os.makedirs(out, exist_ok=True)
     write_json(result, path)
     return result
@@ -122,7 +161,8 @@ def study_table(folder: str) -> str:
         with open(path) as fh:
             r = json.load(fh)
         v = r["variant"]
-        cells = [str(v["submodel"]), v["name"], f"{r['records'] // 1000}k",
+        cells = [str(v["submodel"]), v["name"], v.get("geometry", "exact"),
+                 f"{r['records'] // 1000}k",
                  f"{100 * v['threshold']:g} cm", "-".join(map(str, v["hidden"])),
                  f"{r['train']['accuracy']:.4f}"]
         for kind in ("balanced", "rejection", "uniform"):
@@ -131,7 +171,7 @@ def study_table(folder: str) -> str:
                        f"{m['collided_accuracy']:.3f} / {m['near_accuracy']:.3f} / "
                        f"{m['free_accuracy']:.3f}"] if m else ["-"] * 4)
         rows.append("| " + " | ".join(cells) + " |")
-    head = ("| SM | variant | records | collided below | network | train acc | "
+    head = ("| SM | variant | geometry | records | collided below | network | train acc | "
             + " | ".join(f"{k} acc | TPR | TNR | by bucket (c / n / f)"
                          for k in ("balanced", "rejection", "uniform")) + " |")
-    return "\n".join([head, "|" + "---|" * (6 + 12)] + rows)
+    return "\n".join([head, "|" + "---|" * (7 + 12)] + rows)

@@ -1,0 +1,209 @@
+/* Certified segments for the planners' motion checks, in one call per segment (included by
+ * _native.c): the algorithm of planners/motion.py's SegmentCertifier on the packed float64
+ * weights of compiled.pack.
+ *
+ *   certify(q1, q2, params, ints, rows, margins, min_length) -> (valid, evaluations)
+ *
+ * margins: one per entry of rows (or one float for all): submodel rows[i] is certified
+ * above margins[i].
+ *
+ * Along q(t) = q1 + t (q2 - q1) a piece [a, b] of length l is certified free when, for
+ * every submodel k of rows, Gamma_k at its midpoint minus L_k l / 2 exceeds margin, where
+ * L_k bounds |dGamma_k/ds| along the segment over the piece's bounding box (interval
+ * propagation of the pre-activations, tanh' bounded over each interval). Pieces that are
+ * not certified are bisected; a midpoint at or below the margin, or a piece shorter than
+ * min_length that is still not certified, makes the segment invalid (never optimistic).
+ * q1 is taken as checked, as OMPL's motion validators do. Double precision throughout,
+ * plain loops over the input-major rows (GCC vectorises the inner ones).
+ *
+ * Why native: the Python certifier paid ~0.3 ms a segment in small numpy calls, and OMPL's
+ * path simplification asks for thousands of segments. */
+
+#define CERTIFY_STACK 256
+
+/* Gamma_k at x (J,) and, over the box c +- r (J,), the bound L_k on |dGamma_k . u|. */
+static void certify_submodel(const double *p, const int64_t *iv, int k, const double *x,
+                             const double *c, const double *r, const double *u,
+                             double *gamma, double *bound) {
+    const int K = (int)iv[0], W = (int)iv[1], n1 = (int)iv[2], n2 = (int)iv[3],
+              n3 = (int)iv[4];
+    const int64_t *used = iv + 6 + K + (int64_t)k * W;
+    const double *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + (long)K * n1,
+                 *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + (long)K * n2,
+                 *b3 = w3 + (long)K * n2 * n3, *wo = b3 + (long)K * n3, *bo = wo + (long)K * n3;
+    w1 += (long)k * W * n1, b1 += (long)k * n1, w2 += (long)k * n1 * n2;
+    b2 += (long)k * n2, w3 += (long)k * n2 * n3, b3 += (long)k * n3, wo += (long)k * n3;
+    double h[MAX_WIDTH], zc[MAX_WIDTH], zr[MAX_WIDTH], v[MAX_WIDTH], hc[MAX_WIDTH],
+        hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH];
+    /* layer 1: the point, the box and the direction at once */
+    for (int o = 0; o < n1; o++) h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0;
+    for (int t = 0; t < W; t++) {
+        const double xt = x[used[t]], ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
+        const double *row = w1 + (long)t * n1;
+        for (int o = 0; o < n1; o++) {
+            h[o] += row[o] * xt;
+            zc[o] += row[o] * ct;
+            zr[o] += fabs(row[o]) * rt;
+            v[o] += row[o] * ut;
+        }
+    }
+    const int widths[3] = {n1, n2, n3};
+    const double *ws[2] = {w2, w3}, *bs[2] = {b2, b3};
+    for (int layer = 0; layer < 3; layer++) {
+        const int n = widths[layer];
+        for (int o = 0; o < n; o++) {
+            h[o] = tanh(h[o]);
+            const double lo = tanh(zc[o] - zr[o]), hi = tanh(zc[o] + zr[o]);
+            const double near = fmax(fabs(zc[o]) - zr[o], 0.0), s = tanh(near);
+            hc[o] = 0.5 * (hi + lo), hr[o] = 0.5 * (hi - lo);
+            v[o] = (1.0 - s * s) * fabs(v[o]); /* tanh' <= 1 - tanh(nearest)^2 */
+        }
+        if (layer == 2) break;
+        const int m = widths[layer + 1];
+        const double *w = ws[layer], *b = bs[layer];
+        for (int o = 0; o < m; o++) h2[o] = zc[o] = b[o], zr[o] = 0.0, vn[o] = 0.0;
+        for (int i = 0; i < n; i++) {
+            const double *row = w + (long)i * m;
+            for (int o = 0; o < m; o++) {
+                h2[o] += row[o] * h[i];
+                zc[o] += row[o] * hc[i];
+                zr[o] += fabs(row[o]) * hr[i];
+                vn[o] += fabs(row[o]) * v[i];
+            }
+        }
+        for (int o = 0; o < m; o++) h[o] = h2[o], v[o] = vn[o];
+    }
+    double g = bo[k], L = 0.0;
+    for (int i = 0; i < n3; i++) g += wo[i] * h[i], L += fabs(wo[i]) * v[i];
+    *gamma = g;
+    *bound = L;
+}
+
+/* 1 certified, 0 not (a collided midpoint or a piece below min_length); *evaluations
+ * counts the pieces looked at. -1 when the bisection would overflow its stack. */
+static int certify_segment(const double *q1, const double *q2, const double *p,
+                           const int64_t *iv, const int64_t *rows, int n_rows,
+                           const double *margins, double min_length, long *evaluations) {
+    const int J = (int)iv[5];
+    double delta[MAX_WIDTH], u[MAX_WIDTH], x[MAX_WIDTH], c[MAX_WIDTH], r[MAX_WIDTH];
+    double length = 0.0;
+    for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
+    length = sqrt(length);
+    for (int j = 0; j < J; j++) u[j] = length > 0.0 ? delta[j] / length : 0.0;
+    double stack_a[CERTIFY_STACK], stack_b[CERTIFY_STACK];
+    int top = 0;
+    stack_a[0] = 0.0, stack_b[0] = 1.0, top = 1;
+    *evaluations = 0;
+    while (top > 0) {
+        top--;
+        const double a = stack_a[top], b = stack_b[top], m = 0.5 * (a + b);
+        for (int j = 0; j < J; j++) {
+            const double qa = q1[j] + a * delta[j], qb = q1[j] + b * delta[j];
+            x[j] = q1[j] + m * delta[j];
+            c[j] = 0.5 * (qa + qb);
+            r[j] = 0.5 * fabs(qb - qa);
+        }
+        ++*evaluations;
+        const double piece = (b - a) * length;
+        int certified = 1;
+        for (int i = 0; i < n_rows; i++) {
+            double gamma, bound;
+            certify_submodel(p, iv, (int)rows[i], x, c, r, u, &gamma, &bound);
+            if (!(gamma > margins[i])) return 0; /* NaN never passes */
+            if (!(gamma - 0.5 * piece * bound > margins[i])) certified = 0;
+        }
+        if (certified) continue;
+        if (piece < min_length) return 0;
+        if (top + 2 > CERTIFY_STACK) return -1;
+        stack_a[top] = m, stack_b[top] = b, top++; /* [a, m] is looked at first */
+        stack_a[top] = a, stack_b[top] = m, top++;
+    }
+    return 1;
+}
+
+static PyObject *py_certify(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    (void)self;
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError,
+                        "certify(q1, q2, params, ints, rows, margins, min_length) takes 7 "
+                        "arguments");
+        return NULL;
+    }
+    const int type = packed_weights(args[2], args[3], 1);
+    if (!type) return NULL;
+    if (type != NPY_FLOAT64) {
+        PyErr_SetString(PyExc_TypeError, "certify takes float64 packed weights");
+        return NULL;
+    }
+    const int64_t *iv = (const int64_t *)PyArray_DATA((PyArrayObject *)args[3]);
+    const double min_length = PyFloat_AsDouble(args[6]);
+    if (PyErr_Occurred()) return NULL;
+    if (!(min_length > 0.0) || !isfinite(min_length)) {
+        PyErr_SetString(PyExc_ValueError, "min_length must be > 0 and finite");
+        return NULL;
+    }
+    PyArrayObject *q1 = (PyArrayObject *)PyArray_FROM_OTF(args[0], NPY_FLOAT64,
+                                                          NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    PyArrayObject *q2 = (PyArrayObject *)PyArray_FROM_OTF(args[1], NPY_FLOAT64,
+                                                          NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    PyArrayObject *rows = (PyArrayObject *)PyArray_FROM_OTF(args[4], NPY_INT64,
+                                                            NPY_ARRAY_IN_ARRAY);
+    PyArrayObject *margins = (PyArrayObject *)PyArray_FROM_OTF(
+        args[5], NPY_FLOAT64, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    double margin_buffer[MAX_WIDTH];
+    PyObject *out = NULL;
+    if (q1 == NULL || q2 == NULL || rows == NULL || margins == NULL) goto done;
+    if (PyArray_NDIM(q1) != 1 || PyArray_DIM(q1, 0) != iv[5] || PyArray_NDIM(q2) != 1 ||
+        PyArray_DIM(q2, 0) != iv[5] || PyArray_NDIM(rows) != 1) {
+        PyErr_Format(PyExc_ValueError, "q1 and q2 must have shape (%lld,) and rows be 1-D",
+                     (long long)iv[5]);
+        goto done;
+    }
+    const double *a = PyArray_DATA(q1), *b = PyArray_DATA(q2);
+    for (int64_t j = 0; j < iv[5]; j++)
+        if (!isfinite(a[j]) || !isfinite(b[j])) {
+            PyErr_SetString(PyExc_ValueError, "q1 or q2 contains NaN or inf");
+            goto done;
+        }
+    const int64_t *rv = PyArray_DATA(rows);
+    const int n_rows = (int)PyArray_DIM(rows, 0);
+    for (int i = 0; i < n_rows; i++)
+        if (rv[i] < 0 || rv[i] >= iv[0]) {
+            PyErr_Format(PyExc_ValueError, "rows must be submodel indices below %lld",
+                         (long long)iv[0]);
+            goto done;
+        }
+    const npy_intp n_margins = PyArray_SIZE(margins);
+    if (PyArray_NDIM(margins) > 1 || (n_margins != 1 && n_margins != n_rows) ||
+        n_rows > MAX_WIDTH) {
+        PyErr_SetString(PyExc_ValueError, "margins must be one float or one per row");
+        goto done;
+    }
+    const double *mv = PyArray_DATA(margins);
+    for (int i = 0; i < n_rows; i++) {
+        margin_buffer[i] = mv[n_margins == 1 ? 0 : i];
+        if (!isfinite(margin_buffer[i])) {
+            PyErr_SetString(PyExc_ValueError, "margins must be finite");
+            goto done;
+        }
+    }
+    long evaluations = 0;
+    int status;
+    const double *params = PyArray_DATA((PyArrayObject *)args[2]);
+    Py_BEGIN_ALLOW_THREADS
+    status = certify_segment(a, b, params, iv, rv, n_rows, margin_buffer, min_length,
+                             &evaluations);
+    Py_END_ALLOW_THREADS
+    if (status < 0) {
+        PyErr_SetString(PyExc_ValueError, "segment too long for min_length (bisection "
+                                          "deeper than the certifier's stack)");
+        goto done;
+    }
+    out = Py_BuildValue("(Nl)", PyBool_FromLong(status), evaluations);
+done:
+    Py_XDECREF(q1);
+    Py_XDECREF(q2);
+    Py_XDECREF(rows);
+    Py_XDECREF(margins);
+    return out;
+}
