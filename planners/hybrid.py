@@ -29,6 +29,7 @@ from .motion import LipschitzMotionValidator
 from .validity import LearnedValidity, _ValidityChecker
 
 SLACK = 0.05  #: Gamma units added beyond the held-out extremes on either side
+_CALIBRATED: dict[tuple, tuple] = {}  # per model folder, dtype, threshold, slack
 
 
 def calibrate_bands(boundary: Boundary, threshold: float = COLLIDED, slack: float = SLACK
@@ -36,7 +37,12 @@ def calibrate_bands(boundary: Boundary, threshold: float = COLLIDED, slack: floa
     """``(lo, hi, info)``, each (10,): per submodel, ``hi`` = the largest Gamma of a
     held-out posture closer than ``threshold`` plus ``slack``, ``lo`` = the smallest
     Gamma of a held-out posture at or beyond it minus ``slack``, over the committed
-    balanced and uniform sets (``models/icub_v2_5/testsets``)."""
+    balanced and uniform sets (``models/icub_v2_5/testsets``). Computed once per process
+    for a shipped model folder (about 70k postures per submodel)."""
+    key = (boundary.folder, str(boundary.dtype), threshold, slack)
+    if boundary.folder is not None and key in _CALIBRATED:
+        lo, hi, info = _CALIBRATED[key]
+        return lo.copy(), hi.copy(), dict(info)
     from importlib import resources
 
     from sca_gym.dataset import load_dataset
@@ -57,6 +63,8 @@ def calibrate_bands(boundary: Boundary, threshold: float = COLLIDED, slack: floa
         hi[sm.number - 1] = g[c].max() + slack
         lo[sm.number - 1] = g[~c].min() - slack
         info["postures"][sm.number] = int(len(g))
+    if boundary.folder is not None:
+        _CALIBRATED[key] = (lo.copy(), hi.copy(), dict(info))
     return lo, hi, info
 
 
@@ -101,14 +109,22 @@ class HybridValidity(LearnedValidity):
         self.checks += 1
         q = self.problem.full(x)
         g = self.gamma_q(q)
+        if not np.isfinite(g).all():  # a NaN would pass every band test below
+            raise ValueError(f"the state holds NaN or inf ({x!r}); states must be finite")
         if np.any(g < self.lo):
             return False
         undecided = g <= self.hi
         return True if not undecided.any() else self._mesh_free(q, self.rows[undecided])
 
     def valid_exact(self, x: np.ndarray) -> bool:
-        """The meshes' verdict alone (start and goal validation)."""
-        return self._mesh_free(self.problem.full(x), self.rows)
+        """The meshes' verdict alone (start and goal validation); ValueError for a
+        state of the wrong shape, not finite, or outside the joint limits."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.problem.dim,):
+            raise ValueError(f"a state has {self.problem.dim} values (the planned joints), "
+                             f"got shape {x.shape}")
+        q = self.problem.robot.check_posture(self.problem.full(x))  # names NaN, limits
+        return self._mesh_free(q, self.rows)
 
     def clearance(self, x: np.ndarray) -> float:
         """Gamma above the band's top, the smallest over the submodels (Gamma units)."""

@@ -1,6 +1,7 @@
 """OMPL plugin: problems, checkers, certified motions, guided sampling, verification."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from sca_gym.planners import (
 from sca_gym.planners.queries import load_queries
 
 from sca_gym.boundary import native
+from sca_gym.boundary.boundary import models_folder
 from sca_gym.postures import posture
 from sca_gym.silence import silenced
 
@@ -225,6 +227,33 @@ def test_native_certifier_agrees_with_numpy_and_never_passes_a_collided_posture(
     with pytest.raises(ValueError, match="NaN"):
         certifier.native(np.full(29, np.nan), np.zeros(29), *certifier._packed,
                          certifier._rows, 2.0, 1e-3)
+
+
+def test_the_hybrid_checker_plans_near_contact_queries_the_learned_one_refuses(robot,
+                                                                             checker):
+    """Start and goal 1-3 cm from the body by the meshes: the meshes decide in Gamma's
+    uncertain band, so the query is accepted and the path is free by the meshes."""
+    from sca_gym.planners import HybridValidity
+
+    queries = load_queries(os.path.join(os.path.dirname(models_folder()),
+                                        "near_contact_queries.json"))
+    query = next(q for q in queries["queries"] if q["name"] == "near-arms-1")
+    arms = JointSpaceProblem(robot, "arms")
+    learned, hybrid = LearnedValidity(arms), HybridValidity(arms, checker=checker)
+    start, goal = np.array(query["start"]), np.array(query["goal"])
+    assert not learned.valid(arms.reduce(start))  # refused by Gamma at its margin
+    with pytest.raises(ValueError, match="start posture is in collision for the learned"):
+        plan(arms, start, goal, learned)
+    assert np.all(hybrid.lo < hybrid.hi)
+    result = plan(arms, start, goal, hybrid, time_limit=math.inf)
+    assert result.solved and hybrid.mesh_calls > 0
+    assert verify_path(result.path, checker, 0.01, arms.submodels()).valid
+    with pytest.raises(ValueError, match="NaN"):
+        hybrid.valid(np.full(arms.dim, np.nan))
+    with pytest.raises(ValueError, match="outside its limits"):
+        hybrid.valid_exact(arms.upper + 1.0)
+    with pytest.raises(ValueError, match="bands must be"):
+        HybridValidity(arms, checker=checker, bands=(np.zeros(3), np.zeros(3)))
 
 
 def test_verify_path_finds_a_planted_collision(robot, checker):
