@@ -131,6 +131,11 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.table:
         print(study_table(args.out))
         return 0
+    if args.rescore:
+        from .learning.study import rescore
+
+        print(f"rescored {len(rescore(args.out))} saved variants in {args.out}")
+        return 0
     if args.submodel is None or args.data is None or args.name is None:
         print("sca-gym study: --submodel, --data and --name are needed to run a variant "
               "(or --table to print the study)", file=sys.stderr)
@@ -600,6 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ground-truth geometry of the training data (the held-out "
                         "postures are relabelled in it)")
     p.add_argument("--table", action="store_true", help="print the table of OUT and exit")
+    p.add_argument("--rescore", action="store_true",
+                   help="judge the saved variant networks of OUT on today's held-out sets")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_study)
 

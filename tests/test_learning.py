@@ -205,3 +205,29 @@ def test_centring_is_folded_exactly_into_the_first_layer(data):
     val = np.random.default_rng(3).permutation(len(y))[:info["val_samples"]]
     acc = np.mean((net.gamma(d.features[val]) < 0) == y[val])
     assert acc == pytest.approx(info["val_accuracy"], abs=1.5 / len(val))
+
+
+def test_a_study_variant_is_judged_by_bucket_and_resumes(data, tmp_path, monkeypatch):
+    import json
+
+    monkeypatch.chdir(tmp_path)  # held-out sets: the committed ones only (no data/test)
+
+    from sca_gym.learning.study import Variant, bucket_metrics, rescore, run_variant, study_table
+
+    # bucket accuracy by hand: collided 0.004 and 0.02-free, near 0.03, free 0.07
+    m = bucket_metrics(np.array([-1.0, 2.0, -3.0, 4.0]), np.array([0.004, 0.02, 0.03, 0.07]),
+                       0.01)
+    assert m["collided_accuracy"] == 1.0 and m["near_accuracy"] == 0.5
+    assert m["free_accuracy"] == 1.0 and m["accuracy"] == 0.75
+    variant = Variant("tiny", 4, data[0], records=900, hidden=(8, 8, 4), max_epochs=3)
+    result = run_variant(variant, str(tmp_path))
+    assert result["records"] == 900 and {"balanced", "uniform"} <= set(result["tests"])
+    assert result["tests"]["uniform"]["samples"] == 20000
+    same = json.dumps(result, sort_keys=True)  # (NaN buckets: compare as JSON)
+    assert json.dumps(run_variant(variant, str(tmp_path)), sort_keys=True) == same
+    assert rescore(str(tmp_path)) == [str(tmp_path / "sm04-tiny.json")]
+    assert json.dumps(json.loads((tmp_path / "sm04-tiny.json").read_text()),
+                      sort_keys=True) == same
+    assert "| 4 | tiny | exact | 0k |" in study_table(str(tmp_path))
+    with pytest.raises(ValueError, match="fewer than"):
+        run_variant(Variant("big", 4, data[0], records=10**6), str(tmp_path))

@@ -3,8 +3,10 @@
 One *variant* changes one factor of today's training setting (the shipped models: the
 submodel's 300k perturbation-balanced records, collided below 1 cm, the paper's
 50-30-10 network) and is judged on the same held-out sets as the shipped models. Each
-variant is one JSON file (``<out>/sm<NN>-<name>.json``), so a study is resumable and its
-table (:func:`study_table`) is made from whatever variants have finished.
+variant is one JSON file (``<out>/sm<NN>-<name>.json``) and its network
+(``sm<NN>-<name>.npz``), so a study is resumable, its table (:func:`study_table`) is made
+from whatever variants have finished, and :func:`rescore` judges the saved networks
+again on held-out sets made since.
 
 Metrics, for a truth threshold t (the variant's collided threshold) and Gamma = 0:
 
@@ -137,21 +139,56 @@ def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
               "train_collided_share": float(np.mean(d < variant.threshold)),
               "epochs": info["epochs"], "val_accuracy": info["val_accuracy"],
               "seconds": time.perf_counter() - t0,
-              "train": bucket_metrics(network.gamma(x), d, variant.threshold),
-              "tests": {}}
+              "train": bucket_metrics(network.gamma(x), d, variant.threshold)}
+    result["tests"], vs_exact = _score(network, variant, out)
+    if vs_exact:
+        result["tests_vs_exact"] = vs_exact
+    os.makedirs(out, exist_ok=True)
+    from ..io import write_npz
+
+    write_npz(path.removesuffix(".json") + ".npz", **network.arrays())
+    write_json(result, path)
+    return result
+
+
+def _score(network, variant: Variant, out: str) -> tuple[dict, dict]:
+    from ..dataset import load_dataset
+
+    tests, vs_exact = {}, {}
     for kind, test in held_out_sets(variant.submodel).items():
         t = load_dataset(test)
         gamma = network.gamma(t.features)
         if variant.geometry == "exact":
-            result["tests"][kind] = bucket_metrics(gamma, t.distance, variant.threshold)
+            tests[kind] = bucket_metrics(gamma, t.distance, variant.threshold)
             continue
         d = relabelled(test, variant.submodel, variant.geometry, out)
-        result["tests"][kind] = bucket_metrics(gamma, d, variant.threshold)
-        result.setdefault("tests_vs_exact", {})[kind] = bucket_metrics(
-            gamma, t.distance, variant.threshold)
-    os.makedirs(out, exist_ok=True)
-    write_json(result, path)
-    return result
+        tests[kind] = bucket_metrics(gamma, d, variant.threshold)
+        vs_exact[kind] = bucket_metrics(gamma, t.distance, variant.threshold)
+    return tests, vs_exact
+
+
+def rescore(out: str) -> list[str]:
+    """Judge every saved variant network in ``out`` on the held-out sets that exist now
+    (e.g. rejection-sampled sets made after it trained); returns the results updated."""
+    from ..io import read_npz
+    from .network import Network
+
+    updated = []
+    for path in sorted(glob.glob(os.path.join(out, "sm*.json"))):
+        weights = path.removesuffix(".json") + ".npz"
+        if not os.path.exists(weights):
+            continue
+        with open(path) as fh:
+            result = json.load(fh)
+        v = result["variant"]
+        variant = Variant(**{**v, "hidden": tuple(v["hidden"])})
+        tests, vs_exact = _score(Network.from_arrays(read_npz(weights)), variant, out)
+        result["tests"] = tests
+        if vs_exact:
+            result["tests_vs_exact"] = vs_exact
+        write_json(result, path)
+        updated.append(path)
+    return updated
 
 
 def study_table(folder: str) -> str:
