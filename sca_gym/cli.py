@@ -329,6 +329,14 @@ def cmd_bench_ik(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_widths(args: argparse.Namespace) -> int:
+    from .benchmarks.widths import run
+
+    run(_robot(args), postures=args.postures, rounds=args.rounds, seed=args.seed,
+        out=args.out)
+    return 0
+
+
 def cmd_bench_env(args: argparse.Namespace) -> int:
     from .benchmarks.env import run
 
@@ -692,6 +700,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write a PNG chart here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench_env)
+
+    p = bench.add_parser("widths", help="what wider networks cost on the native kernel")
+    p.add_argument("--postures", type=int, default=64, help="postures per round")
+    p.add_argument("--rounds", type=int, default=30, help="interleaved rounds")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", help="write the results as JSON here")
+    p.set_defaults(func=cmd_bench_widths)
 
     p = bench.add_parser("plan", help="OMPL planners: learned checker vs exact meshes")
     p.add_argument("--runs", type=int, default=3, help="runs per planner and query")

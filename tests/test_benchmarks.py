@@ -146,3 +146,13 @@ def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
     s = report["summary"]["learned/RRTConnect"]
     assert s["median_total_s"] == pytest.approx(s["median_solve_s"]
                                                 + s["median_simplification_s"])
+
+
+def test_bench_widths_times_each_width_against_the_first(tmp_path, capsys):
+    out = str(tmp_path / "w.json")
+    assert main(["bench", "widths", "--postures", "4", "--rounds", "2", "--out", out]) == 0
+    report = json.loads(open(out).read())
+    assert list(report["widths"])[0] == "50-30-10"
+    assert report["widths"]["50-30-10"]["ratio_to_first"] == 1.0
+    assert all(r["median_us"] > 0 for r in report["widths"].values())
+    assert "128-64-32" in capsys.readouterr().out

@@ -1,0 +1,65 @@
+"""``sca-gym bench widths``: what wider networks cost on the fused native kernel.
+
+Gamma and its gradient of all ten submodels for one posture, native float32 (the
+default fast path of the IK, the filter and the planners), for networks of several
+hidden widths with random weights (speed does not depend on the values), side by side
+in one process, rounds interleaved; the ratio to the paper's 50-30-10 is the figure to
+quote. The fused kernel pads every submodel to the widest network, so a width here is
+the cost of giving it to every submodel.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..boundary import Boundary
+from ..learning.network import Network
+from ..robot import ICub
+from ..submodels import SUBMODELS
+from .timing import emit
+
+WIDTHS = ((50, 30, 10), (64, 32, 16), (96, 48, 24), (128, 64, 32))
+
+
+def _boundary(robot: ICub, hidden: tuple[int, ...], rng) -> Boundary:
+    nets = {}
+    for sm in SUBMODELS:
+        widths = (sm.dim, *hidden, 2)
+        nets[sm.number] = Network(
+            [rng.normal(scale=1 / np.sqrt(a), size=(b, a))
+             for a, b in zip(widths[:-1], widths[1:], strict=True)],
+            [np.zeros(b) for b in widths[1:]])
+    return Boundary(nets, robot, backend="numba", dtype=np.float32)
+
+
+def run(robot: ICub | None = None, widths=WIDTHS, postures: int = 64, rounds: int = 30,
+        seed: int = 0, out: str | None = None) -> dict:
+    robot = robot or ICub()
+    rng = np.random.default_rng(seed)
+    boundaries = {tuple(h): _boundary(robot, tuple(h), rng) for h in widths}
+    q = robot.sample(postures, seed).astype(np.float32)
+    for b in boundaries.values():
+        b.gamma_and_grad(q[0])  # compile and warm
+    times = {h: [] for h in boundaries}
+    for _ in range(rounds):
+        for h, b in boundaries.items():
+            t = time.perf_counter()
+            for row in q:
+                b.gamma_and_grad(row)
+            times[h].append((time.perf_counter() - t) / postures * 1e6)
+    base = np.array(times[tuple(widths[0])])
+    report = {"benchmark": "fused native float32 Gamma + gradient, one posture, all ten "
+                           "submodels at each width", "postures": postures, "rounds": rounds,
+              "widths": {"-".join(map(str, h)): {
+                  "median_us": float(np.median(t)),
+                  "ratio_to_first": float(np.median(np.array(t) / base))}
+                  for h, t in times.items()}}
+    return emit(report, _table, out, None, None)
+
+
+def _table(report: dict) -> None:
+    print(f"{'hidden widths':<16}{'median us':>11}{'ratio':>8}")
+    for name, r in report["widths"].items():
+        print(f"{name:<16}{r['median_us']:>11.2f}{r['ratio_to_first']:>8.2f}")
