@@ -16,6 +16,11 @@
  * q1 is taken as checked, as OMPL's motion validators do. Double precision throughout,
  * plain loops over the input-major rows (GCC vectorises the inner ones).
  *
+ * A submodel certified over a piece is certified over its halves (their boxes lie in
+ * the piece's box, so the bound holds there too, and the Gamma they need is above the
+ * margin by the same argument): each piece carries the mask of the submodels still to
+ * certify, and its halves evaluate only those, usually one or two of the ten.
+ *
  * Why native: the Python certifier paid ~0.3 ms a segment in small numpy calls, and OMPL's
  * path simplification asks for thousands of segments. */
 
@@ -54,9 +59,11 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
         for (int o = 0; o < n; o++) {
             h[o] = tanh(h[o]);
             const double lo = tanh(zc[o] - zr[o]), hi = tanh(zc[o] + zr[o]);
-            const double near = fmax(fabs(zc[o]) - zr[o], 0.0), s = tanh(near);
+            /* tanh' <= 1 - tanh(z*)^2 at z* the interval's point nearest 0: tanh(z*) is
+             * lo when the interval is above 0, hi below, 0 when it holds 0 */
+            const double s = lo > 0.0 ? lo : hi < 0.0 ? hi : 0.0;
             hc[o] = 0.5 * (hi + lo), hr[o] = 0.5 * (hi - lo);
-            v[o] = (1.0 - s * s) * fabs(v[o]); /* tanh' <= 1 - tanh(nearest)^2 */
+            v[o] = (1.0 - s * s) * fabs(v[o]);
         }
         if (layer == 2) break;
         const int m = widths[layer + 1];
@@ -91,12 +98,15 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     length = sqrt(length);
     for (int j = 0; j < J; j++) u[j] = length > 0.0 ? delta[j] / length : 0.0;
     double stack_a[CERTIFY_STACK], stack_b[CERTIFY_STACK];
+    uint64_t stack_mask[CERTIFY_STACK];
     int top = 0;
     stack_a[0] = 0.0, stack_b[0] = 1.0, top = 1;
+    stack_mask[0] = n_rows == 64 ? ~(uint64_t)0 : (((uint64_t)1 << n_rows) - 1); /* <= 64 */
     *evaluations = 0;
     while (top > 0) {
         top--;
         const double a = stack_a[top], b = stack_b[top], m = 0.5 * (a + b);
+        const uint64_t mask = stack_mask[top];
         for (int j = 0; j < J; j++) {
             const double qa = q1[j] + a * delta[j], qb = q1[j] + b * delta[j];
             x[j] = q1[j] + m * delta[j];
@@ -105,18 +115,19 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
         }
         ++*evaluations;
         const double piece = (b - a) * length;
-        int certified = 1;
+        uint64_t open = 0; /* the submodels this piece does not certify */
         for (int i = 0; i < n_rows; i++) {
+            if (!(mask >> i & 1)) continue; /* certified over a parent piece */
             double gamma, bound;
             certify_submodel(p, iv, (int)rows[i], x, c, r, u, &gamma, &bound);
             if (!(gamma > margins[i])) return 0; /* NaN never passes */
-            if (!(gamma - 0.5 * piece * bound > margins[i])) certified = 0;
+            if (!(gamma - 0.5 * piece * bound > margins[i])) open |= (uint64_t)1 << i;
         }
-        if (certified) continue;
+        if (!open) continue;
         if (piece < min_length) return 0;
         if (top + 2 > CERTIFY_STACK) return -1;
-        stack_a[top] = m, stack_b[top] = b, top++; /* [a, m] is looked at first */
-        stack_a[top] = a, stack_b[top] = m, top++;
+        stack_a[top] = m, stack_b[top] = b, stack_mask[top] = open, top++; /* [a, m] first */
+        stack_a[top] = a, stack_b[top] = m, stack_mask[top] = open, top++;
     }
     return 1;
 }
@@ -175,8 +186,9 @@ static PyObject *py_certify(PyObject *self, PyObject *const *args, Py_ssize_t na
         }
     const npy_intp n_margins = PyArray_SIZE(margins);
     if (PyArray_NDIM(margins) > 1 || (n_margins != 1 && n_margins != n_rows) ||
-        n_rows > MAX_WIDTH) {
-        PyErr_SetString(PyExc_ValueError, "margins must be one float or one per row");
+        n_rows > 64) {
+        PyErr_SetString(PyExc_ValueError, "margins must be one float or one per row, and "
+                                          "rows at most 64 submodels");
         goto done;
     }
     const double *mv = PyArray_DATA(margins);
