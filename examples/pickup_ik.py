@@ -34,7 +34,7 @@ def main() -> None:
     tasks = pickup.pickup_tasks(robot, q0, args.box)
     os.makedirs(args.out, exist_ok=True)
     for name, strategy in (("none", NoCollision()),
-                           ("learned", LearnedCollision(Boundary.load(backend="numba")))):
+                           ("learned", LearnedCollision(Boundary.load(backend="native")))):
         ik = DifferentialIK(robot, strategy, solver=args.solver, damping=pickup.DAMPING)
         ik.solve(q0, tasks)  # first call compiles and warms the caches
         result = ik.solve(q0, tasks)

@@ -132,7 +132,10 @@ def main(argv: list[str] | None = None) -> dict:
 
     os.makedirs(args.out, exist_ok=True)
     vec = SubprocVecEnv if args.n_envs > 1 else DummyVecEnv
-    env = make_vec_env(args.env, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec)
+    # "module:id" makes gymnasium import sca_gym (and register its envs) in each
+    # subprocess, whatever their start method
+    env_id = args.env if ":" in args.env else f"sca_gym:{args.env}"
+    env = make_vec_env(env_id, n_envs=args.n_envs, seed=args.seed, vec_env_cls=vec)
     model = make_model(args.algo, env, args.seed)
     formats = ["stdout", "csv"] + (["tensorboard"] if importlib.util.find_spec(
         "tensorboard") else [])

@@ -39,7 +39,7 @@ class LearnedValidity:
     def __init__(self, problem, boundary: Boundary | None = None,
                  margin: float = DEFAULT_MARGIN) -> None:
         self.problem = problem
-        self.boundary = boundary or Boundary.load(robot=problem.robot, backend="numba")
+        self.boundary = boundary or Boundary.load(robot=problem.robot, backend="native")
         self.margin = check_number("margin", margin)
         self.rows = np.array(problem.submodels()) - 1
         self.checks = 0

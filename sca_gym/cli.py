@@ -41,11 +41,13 @@ def _save(robot, report: dict, args: argparse.Namespace, filename: str) -> str:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from .boundary import Boundary
     from .collision_pairs import load_pairs
     from .submodels import SUBMODELS
 
     robot = _robot(args)
     print(robot.summary())
+    print(f"Boundary.load(): {Boundary.load(robot=robot)!r}")
     pairs = load_pairs(robot)
     print(f"\n{'SM':>3}  {'dim':>3}  {'mirror of':>9}  {'pairs':>5}  checked links / features")
     for sm in SUBMODELS:

@@ -49,7 +49,7 @@ def run_demo(robot: ICub, trials: int = 50, out: str = "demo_output") -> int:
     t = time.perf_counter()
     truth = checker.labels(q, collided=boundary.margin) == LABEL_COLLIDED
     dt_mesh = (time.perf_counter() - t) / len(q)
-    compiled = Boundary.load(robot=robot, backend="numba", dtype=np.float32)
+    compiled = Boundary.load(robot=robot, backend="native", dtype=np.float32)
     q32 = q.astype(np.float32)
     compiled.gamma_and_grad(q32[0])  # compile (or load numba's cache) outside the timing
     t = time.perf_counter()

@@ -44,7 +44,7 @@ class SafetyFilter(gym.ActionWrapper):
     Args:
         env: an env exposing ``posture``, ``active_joints``, ``action_scale``.
         boundary: the learned Gamma; default the shipped 1 cm models on the compiled
-            float32 kernel (``Boundary.load(backend="numba", dtype=np.float32)``, the
+            float32 kernel (``Boundary.load(backend="native", dtype=np.float32)``, the
             fastest single-posture path; float32 rounding is ~1e-5 in Gamma).
         solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
         margin: keep Gamma >= margin instead of >= 0.
@@ -61,7 +61,7 @@ class SafetyFilter(gym.ActionWrapper):
             if not hasattr(base, name):
                 raise TypeError(f"SafetyFilter needs env.unwrapped.{name} (the robot "
                                 f"posture it filters); {type(base).__name__} has none")
-        self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
+        self.boundary = boundary or Boundary.load(backend="native", dtype=np.float32)
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.margin = check_number("margin", margin)
         self.skip_inactive = skip_inactive

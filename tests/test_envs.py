@@ -144,9 +144,10 @@ def test_skipping_inactive_rows_gives_the_qp_solution(boundary):
     assert skipped > 0
 
 
-def test_compiled_filter_step_matches_the_numpy_path(boundary):
+def test_compiled_filter_step_matches_the_numpy_path(robot):
     """The default filter evaluates Gamma inside its compiled step (float32 kernel); a
     numpy-backend Boundary goes through the same terms from Python. Same actions."""
+    boundary = sca_gym.Boundary.load(robot=robot, backend="numpy")
     env = gym.make("sca_gym/ICubReach-v0")
     compiled = sca_gym.SafetyFilter(env)
     plain = sca_gym.SafetyFilter(env, boundary)

@@ -87,7 +87,7 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     rng = np.random.default_rng(seed)
     q = robot.sample(postures, rng)
     qb = robot.sample(batch, rng)
-    boundary = Boundary.load(models, margin, robot)
+    boundary = Boundary.load(models, margin, robot, backend="numpy")  # the numpy rows
     threshold = boundary.margin
     rows: dict[str, dict] = {}
 
@@ -108,8 +108,8 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
 
     learned = boundary.gamma(q) < 0
     score = _score(truth, learned)
-    numba = Boundary.load(models, margin, robot, backend="numba")
-    numba32 = Boundary.load(models, margin, robot, backend="numba", dtype=np.float32)
+    numba = Boundary.load(models, margin, robot, backend="native")
+    numba32 = Boundary.load(models, margin, robot, backend="native", dtype=np.float32)
     q32 = q.astype(np.float32)
     single_fns = {
         "learned numpy single (Gamma+grad)": (boundary.gamma_and_grad, q),
@@ -130,6 +130,7 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     qb32 = qb.astype(np.float32)
     for name, b, data in (("numpy batch", boundary, qb),
                           ("numpy batch float32", Boundary.load(models, margin, robot,
+                                                                backend="numpy",
                                                                 dtype=np.float32), qb32),
                           ("torch batch cpu float32",
                            Boundary.load(models, margin, robot, backend="torch",

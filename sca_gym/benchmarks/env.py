@@ -65,7 +65,7 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
         out: str | None = None, plot: str | None = None, progress: bool = True) -> dict:
     """Run the benchmark; returns the report (also written to ``out`` as JSON)."""
     # the filter's default evaluator: the compiled kernel in float32
-    boundary = Boundary.load(models, model_margin, backend="numba", dtype=np.float32)
+    boundary = Boundary.load(models, model_margin, backend="native", dtype=np.float32)
     boundary.gamma_and_grad(boundary.robot.zero().astype(np.float32))  # compile first
     report = {"benchmark": "safety filter on a random policy", "episodes": episodes,
               "seed": seed, "models": f"{models}/nn-{model_margin}", "gamma_margin": margin,

@@ -54,7 +54,7 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
         damping: float = pickup.DAMPING, out: str | None = None, plot: str | None = None,
         pictures: str | None = None, progress: bool = True) -> dict:
     """Run the benchmark; returns the report (also written to ``out`` as JSON)."""
-    boundary = Boundary.load(models, model_margin, robot=robot, backend="numba",
+    boundary = Boundary.load(models, model_margin, robot=robot, backend="native",
                              dtype=np.float32)  # LearnedCollision's default evaluator
     table = methods(robot, boundary, gamma_margin)
     solvers = [solver] + [s for s in SOLVERS if s != solver]

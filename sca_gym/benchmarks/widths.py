@@ -31,7 +31,7 @@ def _boundary(robot: ICub, hidden: tuple[int, ...], rng) -> Boundary:
             [rng.normal(scale=1 / np.sqrt(a), size=(b, a))
              for a, b in zip(widths[:-1], widths[1:], strict=True)],
             [np.zeros(b) for b in widths[1:]])
-    return Boundary(nets, robot, backend="numba", dtype=np.float32)
+    return Boundary(nets, robot, backend="native", dtype=np.float32)
 
 
 def run(robot: ICub | None = None, widths=WIDTHS, postures: int = 64, rounds: int = 30,

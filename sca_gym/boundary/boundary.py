@@ -16,7 +16,8 @@ from ..submodels import SUBMODELS, submodel
 from .fused import FusedWeights, feature_map
 from .kernels import NumbaKernel, NumpyKernel, TorchKernel
 
-BACKENDS = ("numpy", "numba", "torch")
+BACKENDS = ("native", "numpy", "torch")  #: "native" is the default; "numba" is its old name
+_ALIASES = {"numba": "native"}
 #: optional description of a model set: "fallback" (submodel: sibling set whose model it
 #: takes), "mirrored" (submodels that have no network of their own and go through their
 #: mirror partner's; a missing model file is an error otherwise), "margin_m", "why"
@@ -53,18 +54,21 @@ class Boundary:
     Args:
         networks: per submodel number, its network (mirrored ones may be missing).
         robot: the robot whose joint order and limits define the inputs.
-        backend: "numpy" (default), "numba" (compiled single-posture path: the native C
-            kernel where the package built it, else numba loops; float32 batches of
-            Gamma alone in the native batch kernel, other batches in numpy; fastest in
-            float32) or "torch" (batches on ``device``; single postures use numpy).
+        backend: "native" (default: the compiled single-posture path, the C kernel
+            where the package built it, else numba loops; float32 batches of Gamma alone
+            in the native batch kernel, other batches in numpy; fastest in float32),
+            "numpy" (numpy throughout) or "torch" (batches on ``device``; single
+            postures use numpy). "numba" is accepted as the old name of "native".
+            :attr:`kernel` says which single-posture kernel serves.
         device: torch device for the torch backend ("cpu" or "cuda").
         dtype: np.float64 (default) or np.float32.
         cards: model cards, kept for reference.
     """
 
     def __init__(self, networks: Mapping[int, Network], robot: ICub | None = None,
-                 backend: str = "numpy", device: str = "cpu", dtype=np.float64,
+                 backend: str = "native", device: str = "cpu", dtype=np.float64,
                  cards: Mapping[int, dict] | None = None) -> None:
+        backend = _ALIASES.get(backend, backend)
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; use one of {BACKENDS}")
         self.dtype = np.dtype(dtype)
@@ -102,7 +106,7 @@ class Boundary:
         self.margins: dict[int, float] = {}
         self.notes: str | None = None
         self._numpy = NumpyKernel(self.weights)
-        self._numba = NumbaKernel(self.weights) if backend == "numba" else None
+        self._numba = NumbaKernel(self.weights) if backend == "native" else None
         self._entry = None if self._numba is None else self._numba.entry
         if self._entry is not None:
             self._params, self._ints = self._numba.params, self._numba.ints
@@ -154,10 +158,22 @@ class Boundary:
         return boundary
 
     @property
+    def kernel(self) -> str:
+        """Which single-posture kernel serves: "native C" (built with the package),
+        "numba loops" (where it is not built, or ``SCA_GYM_NATIVE=0``) or "numpy"."""
+        if self._numba is None:
+            return "numpy"
+        return "native C" if self._entry is not None else "numba loops"
+
+    def __repr__(self) -> str:
+        return (f"Boundary({self.folder or 'networks'!s}, backend={self.backend!r}, "
+                f"kernel={self.kernel!r}, dtype={self.dtype.name})")
+
+    @property
     def packed(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The compiled kernel's packed weights ``(params, ints)`` (backend "numba"; see
         :mod:`sca_gym.boundary.compiled`), for compiled callers that evaluate Gamma inside
-        their own kernels; None for the other backends."""
+        their own kernels; None for the numpy and torch backends."""
         return None if self._numba is None else (self._numba.params, self._numba.ints)
 
     # -- input ---------------------------------------------------------------------------

@@ -88,7 +88,7 @@ class LearnedCollision(CollisionStrategy):
 
     def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
                  floor: float = FLOOR, threaded: bool | None = None) -> None:
-        self.boundary = boundary or Boundary.load(backend="numba", dtype=np.float32)
+        self.boundary = boundary or Boundary.load(backend="native", dtype=np.float32)
         self.margin = check_number("margin", margin)
         self.floor = check_number("floor", floor)
         self.threaded = native.cores() >= 2 if threaded is None else bool(threaded)
