@@ -26,7 +26,12 @@ from sca_gym.labels import COLLIDED
 from sca_gym.mesh_checker import MeshChecker
 
 from .motion import LipschitzMotionValidator
-from .validity import LearnedValidity, _ValidityChecker
+from .validity import (
+    LearnedValidity,
+    _ValidityChecker,
+    closest_pair_text,
+    discrete_segment_valid,
+)
 
 SLACK = 0.05  #: Gamma units added beyond the held-out extremes on either side
 _CALIBRATED: dict[tuple, tuple] = {}  # per model folder, dtype, threshold, slack
@@ -141,16 +146,11 @@ class HybridValidity(LearnedValidity):
             certifier.gamma_evaluations += evaluations
             if certified:
                 return True
-        step = self.problem.resolution * self.problem.max_extent
-        n = max(int(np.ceil(np.linalg.norm(x2 - x1) / step)), 1)
-        return all(self.valid(x1 + (x2 - x1) * t) for t in np.arange(1, n + 1) / n)
+        return discrete_segment_valid(self, x1, x2)
 
     def describe(self, x: np.ndarray) -> str:
-        q = self.problem.full(x)
-        d, pairs = self.checker.query(q, (self.rows + 1).tolist())
-        k = int(np.argmin(d))
-        return (f"{pairs[k][0]} - {pairs[k][1]} at {d[k] * 100:.2f} cm by the meshes, "
-                f"threshold {self.threshold * 100:g} cm")
+        return closest_pair_text(self.checker, self.problem.full(x),
+                                 (self.rows + 1).tolist(), self.threshold)
 
     def validity_checker(self, si) -> HybridValidityChecker:
         return HybridValidityChecker(si, self)

@@ -105,21 +105,35 @@ class MeshValidity:
 
     def segment_valid(self, x1: np.ndarray, x2: np.ndarray) -> bool:
         """Discrete check at the problem's resolution (x1 taken as checked)."""
-        step = self.problem.resolution * self.problem.max_extent
-        n = max(int(np.ceil(np.linalg.norm(x2 - x1) / step)), 1)
-        return all(self.valid(x1 + (x2 - x1) * t) for t in np.arange(1, n + 1) / n)
+        return discrete_segment_valid(self, x1, x2)
 
     def describe(self, x: np.ndarray) -> str:
-        d, pairs = self.checker.query(self.problem.full(x), self._submodels)
-        k = int(np.argmin(d))
-        return (f"{pairs[k][0]} - {pairs[k][1]} at {d[k] * 100:.2f} cm, threshold "
-                f"{self.threshold * 100:g} cm")
+        return closest_pair_text(self.checker, self.problem.full(x), self._submodels,
+                                 self.threshold)
 
     def validity_checker(self, si) -> MeshValidityChecker:
         return MeshValidityChecker(si, self)
 
     def motion_validator(self, si) -> None:
         return None  # OMPL's DiscreteMotionValidator
+
+
+def discrete_segment_valid(validity, x1: np.ndarray, x2: np.ndarray) -> bool:
+    """``validity.valid`` every ``resolution x max_extent`` along x1-x2 (x1 taken as
+    checked): OMPL's discrete motion check."""
+    problem = validity.problem
+    step = problem.resolution * problem.max_extent
+    n = max(int(np.ceil(np.linalg.norm(x2 - x1) / step)), 1)
+    return all(validity.valid(x1 + (x2 - x1) * t) for t in np.arange(1, n + 1) / n)
+
+
+def closest_pair_text(checker: MeshChecker, q: np.ndarray, submodels, threshold: float
+                      ) -> str:
+    """"link_a - link_b at D cm by the meshes, threshold T cm" for posture ``q``."""
+    d, pairs = checker.query(q, list(submodels))
+    k = int(np.argmin(d))
+    return (f"{pairs[k][0]} - {pairs[k][1]} at {d[k] * 100:.2f} cm by the meshes, "
+            f"threshold {threshold * 100:g} cm")
 
 
 class _ValidityChecker(ob.StateValidityChecker):

@@ -25,6 +25,5 @@ __all__ = [
     "Submodel",
     "submodel",
 ]
-__version__ = "0.1.0"
-
 from . import envs as _envs  # noqa: E402,F401  (registers the Gymnasium environments)
+from ._version import __version__  # noqa: E402,F401  (sca_gym.__version__)

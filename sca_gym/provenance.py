@@ -11,7 +11,7 @@ from functools import cache
 def code_version() -> str:
     """``sca-gym <version>``, plus the git commit (and ``-dirty``) when run from a
     checkout."""
-    from . import __version__
+    from ._version import __version__
 
     version = f"sca-gym {__version__}"
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

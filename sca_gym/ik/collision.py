@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import fcl
 import numpy as np
@@ -31,8 +31,18 @@ from ..constraints import kernels as constraint_kernels
 from ..geometry import load_link_geometry
 from ..labels import NEAR
 
-if TYPE_CHECKING:
-    from .solver import DifferentialIK
+
+class KinematicView(Protocol):
+    """What a collision strategy reads of the IK at its current configuration (the
+    :class:`~sca_gym.ik.solver.DifferentialIK` is one): the velocity size and frames."""
+
+    nv: int  #: velocity variables: floating base (6) + joints
+
+    def frame_jacobian(self, frame: str) -> np.ndarray:
+        """(6, nv) world-aligned Jacobian of ``frame``."""
+
+    def frame_placement(self, frame: str):
+        """The pinocchio SE3 world placement of ``frame``."""
 
 
 @dataclass
@@ -54,10 +64,10 @@ class CollisionStrategy:
 
     name = "base"
 
-    def prepare(self, ik: DifferentialIK, joints: np.ndarray) -> None:
+    def prepare(self, ik: KinematicView, joints: np.ndarray) -> None:
         """Nothing by default."""
 
-    def terms(self, ik: DifferentialIK, joints: np.ndarray) -> CollisionTerms:
+    def terms(self, ik: KinematicView, joints: np.ndarray) -> CollisionTerms:
         raise NotImplementedError  # pragma: no cover - interface
 
 
