@@ -25,6 +25,25 @@
  * path simplification asks for thousands of segments. */
 
 #define CERTIFY_STACK 256
+/* Gamma units by which a certificate must clear the margin: covers cert_tanh's error
+ * (within 5e-16 of tanh) carried through the three layers */
+#define CERTIFY_EPS 1e-9
+
+/* tanh without libm: the [7/6] Pade approximant at v/16 and four doublings
+ * tanh(2y) = 2t / (1 + t^2) carried as one fraction (the float64 algorithm of
+ * compiled.py; within 5e-16 of tanh, odd and monotone); ~27 % faster pieces than libm's
+ * tanh here (one-piece certificate 66 vs 91 us, arms preset, seven submodels). */
+static inline double cert_tanh(double v) {
+    const double y = fmin(fmax(v, -19.0), 19.0) * 0.0625, y2 = y * y, c = 1.0 / 135135.0;
+    double p = c * y * (135135.0 + y2 * (17325.0 + y2 * (378.0 + y2)));
+    double q = c * (135135.0 + y2 * (62370.0 + y2 * (3150.0 + 28.0 * y2)));
+    for (int i = 0; i < 4; i++) {
+        const double p2 = 2.0 * p * q;
+        q = p * p + q * q;
+        p = p2;
+    }
+    return p / q;
+}
 
 /* Gamma_k at x (J,) and, over the box c +- r (J,), the bound L_k on |dGamma_k . u|. */
 static void certify_submodel(const double *p, const int64_t *iv, int k, const double *x,
@@ -57,8 +76,8 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
     for (int layer = 0; layer < 3; layer++) {
         const int n = widths[layer];
         for (int o = 0; o < n; o++) {
-            h[o] = tanh(h[o]);
-            const double lo = tanh(zc[o] - zr[o]), hi = tanh(zc[o] + zr[o]);
+            h[o] = cert_tanh(h[o]);
+            const double lo = cert_tanh(zc[o] - zr[o]), hi = cert_tanh(zc[o] + zr[o]);
             /* tanh' <= 1 - tanh(z*)^2 at z* the interval's point nearest 0: tanh(z*) is
              * lo when the interval is above 0, hi below, 0 when it holds 0 */
             const double s = lo > 0.0 ? lo : hi < 0.0 ? hi : 0.0;
@@ -121,7 +140,8 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             double gamma, bound;
             certify_submodel(p, iv, (int)rows[i], x, c, r, u, &gamma, &bound);
             if (!(gamma > margins[i])) return 0; /* NaN never passes */
-            if (!(gamma - 0.5 * piece * bound > margins[i])) open |= (uint64_t)1 << i;
+            if (!(gamma - 0.5 * piece * bound > margins[i] + CERTIFY_EPS))
+                open |= (uint64_t)1 << i;
         }
         if (!open) continue;
         if (piece < min_length) return 0;

@@ -1,0 +1,53 @@
+"""Learned RRTConnect on the committed planning queries, as a user calls it: OMPL's
+solve and simplification times of ``plan()`` (3 runs per query after one warm-up),
+medians per preset; and the time of one certified motion check.
+
+    python examples/plan_timing.py
+
+The solve plus simplification targets are <= 60 ms on the arms queries and <= 150 ms
+whole-body.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from ompl import util as ou
+from sca_gym.planners import JointSpaceProblem, LearnedValidity, plan
+from sca_gym.planners.queries import load_queries
+
+from sca_gym import ICub
+from sca_gym.postures import posture
+
+
+def main() -> None:
+    ou.setLogLevel(ou.LOG_WARN)
+    robot = ICub()
+    arms = JointSpaceProblem(robot, "arms")
+    learned = LearnedValidity(arms)
+    x = arms.reduce(posture("home", robot))
+    start = time.perf_counter()
+    for _ in range(2000):
+        learned.segment_valid(x, x + 0.01)
+    print(f"one certified segment (one piece, seven submodels): "
+          f"{(time.perf_counter() - start) / 2000 * 1e6:.1f} us")
+    times: dict[str, list] = {}
+    for query in load_queries()["queries"]:
+        problem = JointSpaceProblem(robot, query["preset"])
+        validity = LearnedValidity(problem)
+        a, b = np.array(query["start"]), np.array(query["goal"])
+        plan(problem, a, b, validity, time_limit=5.0)  # warm-up
+        for _ in range(3):
+            r = plan(problem, a, b, validity, time_limit=5.0)
+            times.setdefault(query["preset"], []).append((r.solve_time,
+                                                          r.simplification_time))
+    for preset, rows in times.items():
+        t = 1e3 * np.array(rows)
+        print(f"{preset:<11} solve {np.median(t[:, 0]):6.1f} ms  simplification "
+              f"{np.median(t[:, 1]):6.1f} ms  solve + simplification "
+              f"{np.median(t.sum(axis=1)):6.1f} ms  ({len(t)} runs)")
+
+
+if __name__ == "__main__":
+    main()
