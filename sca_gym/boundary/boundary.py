@@ -171,7 +171,7 @@ class Boundary:
 
     @property
     def packed(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The compiled kernel's packed weights ``(params, ints)`` (backend "numba"; see
+        """The compiled kernel's packed weights ``(params, ints)`` (backend "native"; see
         :mod:`sca_gym.boundary.compiled`), for compiled callers that evaluate Gamma inside
         their own kernels; None for the numpy and torch backends."""
         return None if self._numba is None else (self._numba.params, self._numba.ints)
