@@ -306,6 +306,9 @@ def _plot(report: dict, path: str) -> None:
     axes[0].barh(keys, [x["median_simplification_s"] for x in s], left=solve,
                  color=colors, alpha=0.35, hatch="//", label="simplification")
     axes[0].set_xscale("log")
+    positive = solve[solve > 0]
+    if positive.size:  # the shortest solve bar must show on the log axis
+        axes[0].set_xlim(left=0.3 * positive.min())
     axes[0].set_xlabel("median time [s]: solve, then simplification (OMPL's figures)")
     axes[0].legend(fontsize=8, loc="lower right")
     axes[1].barh(keys, [100 * (x["collision_free"] or 0) for x in s], color=colors)
