@@ -136,16 +136,9 @@ class HybridValidity(LearnedValidity):
         return float((self.gamma_q(self.problem.full(x)) - self.hi).min())
 
     def segment_valid(self, x1: np.ndarray, x2: np.ndarray) -> bool:
-        certifier = self.certifier
-        if certifier.native is not None:
-            q1, q2 = self.problem.full(x1), self.problem.full(x2)
-            certified, evaluations = certifier.native(q1, q2, *certifier._packed,
-                                                      certifier._rows,
-                                                      self.hi + certifier._slack,
-                                                      certifier.min_length)
-            certifier.gamma_evaluations += evaluations
-            if certified:
-                return True
+        if self.certifier.native is not None and self.certifier.native_certified(
+                self.problem.full(x1), self.problem.full(x2), self.hi):
+            return True
         return discrete_segment_valid(self, x1, x2)
 
     def describe(self, x: np.ndarray) -> str:

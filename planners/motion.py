@@ -125,12 +125,17 @@ class SegmentCertifier:
         if self.native is not None and self.certified is None:
             step = problem.resolution * problem.max_extent
             self.discrete_evaluations += max(int(np.ceil(np.linalg.norm(q2 - q1) / step)), 1)
-            valid, evaluations = self.native(q1, q2, *self._packed, self._rows,
-                                             self.validity.margin + self._slack,
-                                             self.min_length)
-            self.gamma_evaluations += evaluations
-            return valid
+            return self.native_certified(q1, q2, self.validity.margin)
         return self._segment_valid_numpy(x1, q1, q2)
+
+    def native_certified(self, q1: np.ndarray, q2: np.ndarray, margins) -> bool:
+        """The native certificate of the segment q1-q2 (postures (29,)) above
+        ``margins`` (one, or one per submodel of the validity); needs :attr:`native`."""
+        valid, evaluations = self.native(q1, q2, *self._packed, self._rows,
+                                         np.asarray(margins, dtype=float) + self._slack,
+                                         self.min_length)
+        self.gamma_evaluations += evaluations
+        return valid
 
     def _segment_valid_numpy(self, x1: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> bool:
         problem = self.validity.problem

@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..io import write_json
+from ..io import write_json, write_npz
 from ..labels import NEAR
 from .train import TrainConfig, train_network
 
@@ -84,25 +84,26 @@ def held_out_sets(number: int, root: str | None = None) -> dict[str, str]:
     return {k: v for k, v in sets.items() if os.path.exists(v)}
 
 
-def relabelled(test: str, number: int, geometry: str, cache: str) -> np.ndarray:
+def relabelled(test: str, number: int, geometry: str, cache: str,
+               threshold: float = 0.01) -> np.ndarray:
     """Distances (N,) of the postures of held-out set ``test`` in ``geometry``, exact
-    enough for its labels at 1 cm and 5 cm (cached as an npz in ``cache``)."""
+    enough for its labels at ``threshold`` and 5 cm (cached as an npz in ``cache``)."""
     from ..dataset import load_dataset
     from ..dataset.sampler import submodel_postures
-    from ..io import read_npz, write_npz
+    from ..io import read_npz
     from ..mesh_checker import MeshChecker
     from ..robot import ICub
     from ..submodels import submodel
 
-    path = os.path.join(cache, f"labels-{geometry}-{os.path.basename(test)}".removesuffix(
-        ".npz") + ".npz")
+    name = f"labels-{geometry}-{threshold:g}-{os.path.basename(test)}".removesuffix(".npz")
+    path = os.path.join(cache, name + ".npz")
     if os.path.exists(path):
         return read_npz(path)["distance"]
     data = load_dataset(test)
     robot = ICub(data.config.robot)
     checker = MeshChecker(robot, geometry=geometry)
     q = submodel_postures(robot, submodel(number), data.features)
-    d = np.array([checker.query(row, [number], levels=(0.01, NEAR))[0][0] for row in q])
+    d = np.array([checker.query(row, [number], levels=(threshold, NEAR))[0][0] for row in q])
     os.makedirs(cache, exist_ok=True)
     write_npz(path, distance=d.astype(np.float32))
     return d
@@ -144,8 +145,6 @@ def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
     if vs_exact:
         result["tests_vs_exact"] = vs_exact
     os.makedirs(out, exist_ok=True)
-    from ..io import write_npz
-
     write_npz(path.removesuffix(".json") + ".npz", **network.arrays())
     write_json(result, path)
     return result
@@ -161,7 +160,7 @@ def _score(network, variant: Variant, out: str) -> tuple[dict, dict]:
         if variant.geometry == "exact":
             tests[kind] = bucket_metrics(gamma, t.distance, variant.threshold)
             continue
-        d = relabelled(test, variant.submodel, variant.geometry, out)
+        d = relabelled(test, variant.submodel, variant.geometry, out, variant.threshold)
         tests[kind] = bucket_metrics(gamma, d, variant.threshold)
         vs_exact[kind] = bucket_metrics(gamma, t.distance, variant.threshold)
     return tests, vs_exact
