@@ -175,7 +175,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     from .learning import TrainConfig, train_model
 
-    config = TrainConfig(seed=args.seed, max_epochs=args.max_epochs,
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    config = TrainConfig(seed=args.seed, hidden=tuple(args.hidden), max_epochs=args.max_epochs,
                          max_minutes=args.max_minutes, device=args.device)
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
@@ -555,9 +559,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--margin", type=float, help="collided threshold, m (default: the "
                    "dataset's)")
+    p.add_argument("--hidden", type=int, nargs="+", default=[50, 30, 10],
+                   help="hidden widths of the network (the paper's: 50 30 10)")
     p.add_argument("--max-epochs", type=int, default=400)
     p.add_argument("--max-minutes", type=float, default=15.0)
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
+    p.add_argument("--threads", type=int, help="CPU threads of torch (default: torch's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 

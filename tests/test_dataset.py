@@ -183,3 +183,28 @@ def test_a_corrupt_compressed_file_is_a_clear_error_wherever_the_bytes_flip(tmp_
         bad.write_bytes(raw[:offset] + b"\x00" * 64 + raw[offset + 64:])
         with pytest.raises(ValueError, match="unreadable|checksum"):
             read_npz(str(bad))
+
+
+def test_a_dataset_grows_to_the_larger_dataset_of_the_same_seed(tmp_path, reference):
+    # Chunk i depends on the seed and i only: the 300-record dataset grown to 500 keeps
+    # its three chunks and equals the 500-record dataset generated from scratch.
+    out = str(tmp_path / "grown")
+    generate_dataset(SMALL, out, **QUIET)
+    kept = os.path.getmtime(chunk_path(out, 0))
+    big = DatasetConfig(**{**SMALL.to_dict(), "size": 500})
+    generate_dataset(big, out, **QUIET)
+    grown = load_dataset(out)
+    assert os.path.getmtime(chunk_path(out, 0)) == kept
+    assert grown.manifest["grown_from"][0]["size"] == 300
+    fresh = str(tmp_path / "fresh")
+    generate_dataset(big, fresh, **QUIET)
+    _same(grown, load_dataset(fresh))
+    _same(reference, type(reference)(**{k: getattr(grown, k)[:300] for k in
+                                        ("features", "label", "distance", "pair", "bucket",
+                                         "source")}, manifest=reference.manifest))
+    with pytest.raises(ValueError, match="grow but not shrink"):
+        generate_dataset(SMALL, out, **QUIET)
+    odd = str(tmp_path / "odd")
+    generate_dataset(DatasetConfig(**{**SMALL.to_dict(), "size": 250}), odd, **QUIET)
+    with pytest.raises(ValueError, match="partial chunk"):
+        generate_dataset(big, odd, **QUIET)

@@ -4,6 +4,9 @@
 worker processes (each with its own FCL scene) or as Ray tasks, and finally the
 summary. Rerun with the same configuration and folder, it verifies the chunks already
 written, regenerates any that is corrupt (kept aside as ``*.corrupt``), and continues.
+Rerun with only a larger ``size``, it grows the dataset: chunk ``i`` depends on the seed,
+``i`` and its row count alone, so the smaller dataset's whole chunks are the larger one's
+first chunks, kept as they are (the manifest lists what it grew from).
 
 One generator at a time per folder: it holds an exclusive lock on ``<folder>/.lock``
 (``flock``, released by the OS when the process dies), and a second one refuses to
@@ -35,6 +38,7 @@ from .store import (
     FORMAT,
     CorruptChunk,
     Dataset,
+    chunk_keys,
     chunk_path,
     read_chunk,
     read_manifest,
@@ -104,6 +108,8 @@ def _prepare(config: DatasetConfig, out: str, robot: ICub) -> dict:
         return manifest
     theirs = DatasetConfig.from_dict(existing["config"])
     diff = config.differences(theirs)
+    if diff == [f"size: {theirs.size!r} != {config.size!r}"]:
+        return _grow(config, theirs, out, existing, robot)
     if diff:
         raise ValueError(f"{out} holds a dataset with another configuration ("
                          + "; ".join(diff) + "); use another --out, or the same options "
@@ -115,8 +121,34 @@ def _prepare(config: DatasetConfig, out: str, robot: ICub) -> dict:
     return existing
 
 
-def _scan(config: DatasetConfig, out: str, dim: int, log: Callable[[str], None]
-          ) -> tuple[dict[int, dict], list[int]]:
+def _grow(config: DatasetConfig, theirs: DatasetConfig, out: str, existing: dict,
+          robot: ICub) -> dict:
+    """The manifest of ``existing`` grown to ``config.size`` records (written at once;
+    its chunks stay, and the new ones are generated after them)."""
+    if existing["robot"]["hash"] != robot.model_hash:
+        raise ValueError(f"{out} was generated from other URDF/mesh files; it cannot grow "
+                         f"(use another --out; nothing was changed)")
+    if config.size < theirs.size:
+        raise ValueError(f"{out} holds {theirs.size} records: a dataset can grow but not "
+                         f"shrink; use another --out (nothing was changed)")
+    if theirs.size % theirs.chunk_size:
+        raise ValueError(f"{out} ends with a partial chunk ({theirs.size} records, chunks of "
+                         f"{theirs.chunk_size}), which a larger dataset draws differently; "
+                         f"use another --out (nothing was changed)")
+    grown = dict(existing)
+    grown["grown_from"] = [*existing.get("grown_from", []),
+                           {"size": theirs.size, "config_key": theirs.key,
+                            "chunks": theirs.size // theirs.chunk_size,
+                            "code_version": existing.get("code_version")}]
+    grown.update({"status": "incomplete", "config": config.to_dict(),
+                  "config_key": config.key, "chunks": config.n_chunks,
+                  "code_version": code_version()})
+    write_manifest(out, grown)
+    return grown
+
+
+def _scan(config: DatasetConfig, out: str, dim: int, manifest: dict,
+          log: Callable[[str], None]) -> tuple[dict[int, dict], list[int]]:
     """Verified chunk stats on disk, and the indices still to generate."""
     for tmp in glob.glob(os.path.join(out, "chunks", "*.tmp")):
         os.remove(tmp)  # a temporary file of a killed run: never a complete chunk
@@ -127,7 +159,7 @@ def _scan(config: DatasetConfig, out: str, dim: int, log: Callable[[str], None]
             pending.append(i)
             continue
         try:
-            done[i] = read_chunk(out, config, i, dim)["stats"]
+            done[i] = read_chunk(out, config, i, dim, chunk_keys(config, manifest, i))["stats"]
         except CorruptChunk as exc:
             os.replace(path, path + ".corrupt")
             log(f"chunk {i} is corrupt and will be regenerated ({exc}); the bad file is "
@@ -239,7 +271,7 @@ def _generate(config, out, workers, backend, ray_address, progress, log) -> dict
     robot = ICub(config.robot)
     dim = submodel(config.submodel).dim
     manifest = _prepare(config, out, robot)
-    done, pending = _scan(config, out, dim, log)
+    done, pending = _scan(config, out, dim, manifest, log)
 
     bar = None
     if progress:
@@ -265,7 +297,7 @@ def _generate(config, out, workers, backend, ray_address, progress, log) -> dict
     finally:
         if bar is not None:
             bar.close()
-    manifest.update(summarize(config, out, done))
+    manifest.update(summarize(config, out, done, manifest))
     manifest["status"] = "complete"
     write_manifest(out, manifest)
     short = manifest["shortfall"]
@@ -285,9 +317,10 @@ def _ks_uniform(x: np.ndarray) -> np.ndarray:
     return np.maximum((i / n - s).max(axis=0), (s - (i - 1) / n).max(axis=0))
 
 
-def summarize(config: DatasetConfig, out: str, stats: dict[int, dict]) -> dict:
+def summarize(config: DatasetConfig, out: str, stats: dict[int, dict],
+              manifest: dict | None = None) -> dict:
     """Counts per class and bucket, and how far the records depart from uniform."""
-    data = load_records(out, config)
+    data = load_records(out, config, manifest)
     n = len(data["label"])
     uniform_labels = np.sum([s["uniform_labels"] for s in stats.values()], axis=0)
     proposed = {k: int(sum(s["proposed"][k] for s in stats.values()))
@@ -318,15 +351,16 @@ def summarize(config: DatasetConfig, out: str, stats: dict[int, dict]) -> dict:
     }
 
 
-def load_records(folder: str, config: DatasetConfig) -> dict:
-    """Every chunk of a dataset folder, verified and concatenated."""
+def load_records(folder: str, config: DatasetConfig, manifest: dict | None = None) -> dict:
+    """Every chunk of a dataset folder (``manifest``: its manifest, for the chunks a
+    grown dataset kept), verified and concatenated."""
     dim = submodel(config.submodel).dim
     parts, missing = [], []
     for i in range(config.n_chunks):
         if not os.path.exists(chunk_path(folder, i)):
             missing.append(i)
             continue
-        parts.append(read_chunk(folder, config, i, dim))
+        parts.append(read_chunk(folder, config, i, dim, chunk_keys(config, manifest, i)))
     if missing:
         raise ValueError(f"{folder}: dataset incomplete, {len(missing)} of {config.n_chunks} "
                          f"chunks missing (first: {missing[0]}); rerun the same "
@@ -349,7 +383,7 @@ def load_dataset(path: str) -> Dataset:
         raise ValueError(f"{path} holds no dataset (no manifest.json); generate one with "
                          f"`sca-gym dataset`")
     config = DatasetConfig.from_dict(manifest["config"])
-    data = load_records(path, config)
+    data = load_records(path, config, manifest)
     if manifest.get("status") != "complete":
         raise ValueError(f"{path}: dataset generation did not finish; rerun the same "
                          f"`sca-gym dataset` command")

@@ -48,8 +48,20 @@ def write_chunk(folder: str, config: DatasetConfig, index: int, records: dict) -
               **{k: records[k] for k in ARRAYS})
 
 
-def read_chunk(folder: str, config: DatasetConfig, index: int, dim: int) -> dict:
-    """Read and verify chunk ``index``; :class:`CorruptChunk` says what is wrong."""
+def chunk_keys(config: DatasetConfig, manifest: dict | None, index: int) -> set[str]:
+    """Configuration keys a valid chunk ``index`` may carry: the dataset's own, and, for
+    the chunks a grown dataset kept, the key of each smaller dataset it grew from."""
+    keys = {config.key}
+    for g in (manifest or {}).get("grown_from", []):
+        if index < g["chunks"]:
+            keys.add(g["config_key"])
+    return keys
+
+
+def read_chunk(folder: str, config: DatasetConfig, index: int, dim: int,
+               keys: set[str] | None = None) -> dict:
+    """Read and verify chunk ``index`` (its configuration key must be in ``keys``,
+    default: the configuration's own); :class:`CorruptChunk` says what is wrong."""
     path = chunk_path(folder, index)
     try:
         data = read_npz(path)
@@ -59,7 +71,7 @@ def read_chunk(folder: str, config: DatasetConfig, index: int, dim: int) -> dict
     if missing:
         raise CorruptChunk(f"{path}: missing arrays {sorted(missing)}")
     meta = json.loads(str(data.pop("meta")))
-    if meta.get("config_key") != config.key or meta.get("index") != index:
+    if meta.get("config_key") not in (keys or {config.key}) or meta.get("index") != index:
         raise CorruptChunk(f"{path}: belongs to another dataset or chunk "
                            f"(key {meta.get('config_key')}, index {meta.get('index')})")
     n = len(data["label"])
