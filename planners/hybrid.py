@@ -90,7 +90,8 @@ class HybridValidity(LearnedValidity):
                  checker: MeshChecker | None = None, threshold: float = COLLIDED,
                  bands: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__(problem, boundary, margin=0.0)
-        self.checker = checker or MeshChecker(problem.robot)
+        self.checker = checker or MeshChecker(problem.robot, geometry=self.boundary.geometry)
+        self.boundary.check_truth(self.checker)
         self.threshold = check_number("threshold", threshold, positive=True)
         self.checker.check_levels((self.threshold, self.threshold))
         if bands is None:

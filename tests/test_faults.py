@@ -17,7 +17,7 @@ import pytest
 from sca_gym.planners import JointSpaceProblem, LearnedValidity, verify_path
 
 import sca_gym
-from sca_gym import Boundary
+from sca_gym import Boundary, ICub, MeshChecker
 from sca_gym.boundary import native
 from sca_gym.boundary.boundary import models_folder
 from sca_gym.dataset import DatasetConfig, generate_dataset
@@ -416,3 +416,31 @@ def test_boundary_inputs_must_be_real_numbers(robot, backend):
         with pytest.raises(TypeError, match="must hold real numeric values"):
             b.gamma(np.stack([bad, bad]))
     np.testing.assert_allclose(b.gamma(q.astype(np.float32)), b.gamma(q), atol=1e-3)
+
+
+def test_a_model_of_another_geometry_is_refused_by_the_exact_ground_truth(tmp_path):
+    # Gamma learned on hands as boxes describes other link shapes than the meshes:
+    # evaluating or pairing it with the exact checker must be an error, not a score.
+    from sca_gym.learning import evaluate_model
+
+    robot = ICub()
+    src = models_folder("icub_v2_5", "1cm")
+    for name in ("sm01.npz", "sm01.json"):
+        shutil.copy(os.path.join(src, name), tmp_path / name)
+    card = json.loads((tmp_path / "sm01.json").read_text())
+    card["ground_truth"] = {"geometry": "hand-box", "collided_below_m": 0.01,
+                            "sampling": "perturbation"}
+    (tmp_path / "sm01.json").write_text(json.dumps(card))
+    model = load_model(str(tmp_path), 1, robot)
+    assert model.geometry == "hand-box"
+    test = os.path.join(os.path.dirname(src), "testsets", "sm01-uniform.npz")
+    with pytest.raises(ValueError, match="'hand-box' collision geometry"):
+        evaluate_model(model, test)
+    boundary = Boundary.load()
+    assert boundary.geometry == "exact"
+    boundary.cards[1] = card
+    with pytest.raises(ValueError, match="different collision geometries"):
+        boundary.geometry  # noqa: B018
+    boundary.cards = {k: card for k in boundary.cards}
+    with pytest.raises(ValueError, match="MeshChecker\\(geometry='hand-box'\\)"):
+        boundary.check_truth(MeshChecker(robot))

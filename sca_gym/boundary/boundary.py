@@ -9,7 +9,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..checks import real_array
-from ..learning.model import BoundaryModel, load_model, model_files
+from ..learning.model import BoundaryModel, card_geometry, load_model, model_files
 from ..learning.network import Network
 from ..robot import ICub
 from ..submodels import SUBMODELS, submodel
@@ -155,7 +155,26 @@ class Boundary:
         boundary.margins = {sm.number: models[boundary.sources[sm.number]].margin
                             for sm in SUBMODELS}
         boundary.notes = info.get("why")
+        boundary.geometry  # noqa: B018 (refuses a set that mixes geometries, now)
         return boundary
+
+    @property
+    def geometry(self) -> str:
+        """Collision geometry of the ground truth every network learned
+        (:data:`sca_gym.geometry.GEOMETRIES`; "exact" for networks without cards)."""
+        found = {card_geometry(c) for c in self.cards.values()} or {"exact"}
+        if len(found) > 1:
+            raise ValueError(f"the networks learned different collision geometries "
+                             f"{sorted(found)}; load one model set")
+        return found.pop()
+
+    def check_truth(self, checker) -> None:
+        """Refuse a mesh checker whose collision geometry is not the one the networks
+        learned: a checker and a Gamma of other link shapes disagree by design."""
+        if checker.geometry != self.geometry:
+            raise ValueError(f"the boundary learned the {self.geometry!r} collision "
+                             f"geometry, the mesh checker uses {checker.geometry!r}; build "
+                             f"MeshChecker(geometry={self.geometry!r})")
 
     @property
     def kernel(self) -> str:

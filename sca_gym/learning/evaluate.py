@@ -8,6 +8,16 @@ import numpy as np
 
 from .metrics import confusion
 from .model import BoundaryModel
+from .train import sampling
+
+
+def check_geometry_match(model_geometry: str, truth_geometry: str, what: str) -> None:
+    """Refuse to judge a model by a ground truth of another collision geometry: its
+    Gamma describes other link shapes (:data:`sca_gym.geometry.GEOMETRIES`)."""
+    if model_geometry != truth_geometry:
+        raise ValueError(f"the model was trained in the {model_geometry!r} collision "
+                         f"geometry, {what} is in {truth_geometry!r}; use a model and a "
+                         f"ground truth of the same geometry")
 
 
 def median_eval_seconds(gamma, x: np.ndarray, n: int = 200) -> float:
@@ -35,10 +45,12 @@ def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = 
     if data.manifest["robot"]["hash"] != model.card["robot"]["hash"]:
         raise ValueError(f"{data_path} was generated from other URDF/mesh files than the "
                          f"model was trained on")
+    check_geometry_match(model.geometry, data.config.geometry, data_path)
     margin = model.margin if margin is None else margin
     metrics = confusion(data.collided(margin), model.gamma(data.features))
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,
                     "margin_m": margin, "uniform": data.config.uniform,
+                    "geometry": data.config.geometry, "sampling": sampling(data.config),
                     "eval_us_per_posture": 1e6 * median_eval_seconds(model.gamma,
                                                                        data.features)})
     return metrics
@@ -54,6 +66,7 @@ def _boundary_gamma(boundary, number: int, data_path: str, margin: float | None)
     data = load_dataset(data_path)
     if data.config.submodel != number:
         raise ValueError(f"{data_path} holds submodel {data.config.submodel}, not {number}")
+    check_geometry_match(boundary.geometry, data.config.geometry, data_path)
     q = submodel_postures(boundary.robot, submodel(number), data.features)
     margin = boundary.margin if margin is None else margin
     return boundary.gamma(q)[:, number - 1], data.collided(margin), data, margin

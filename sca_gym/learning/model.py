@@ -66,6 +66,12 @@ class BoundaryModel:
     def margin(self) -> float:
         return float(self.card["thresholds_m"]["collided"])
 
+    @property
+    def geometry(self) -> str:
+        """Collision geometry of the ground truth the model learned (cards written
+        before the geometry was recorded learned the exact meshes)."""
+        return card_geometry(self.card)
+
     def gamma(self, x: np.ndarray) -> np.ndarray:
         """Gamma (N,) of normalised features (N, dim)."""
         return self.network.gamma(x)
@@ -80,6 +86,11 @@ class BoundaryModel:
         write_npz(npz, **arrays)
         write_json(self.card, card)
         return npz, card
+
+
+def card_geometry(card: dict) -> str:
+    """The ground-truth geometry a model card records ("exact" when it records none)."""
+    return card.get("ground_truth", {}).get("geometry", "exact")
 
 
 def make_card(robot: ICub, number: int, margin: float, near: float, method: str,

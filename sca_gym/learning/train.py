@@ -159,6 +159,22 @@ def _dataset_summary(path: str, data) -> dict:
             "code_version": m.get("code_version")}
 
 
+def sampling(config) -> str:
+    """How a dataset's postures were drawn: ``uniform`` (every sample kept), ``rejection``
+    (uniform proposals kept while their bucket's quota is open, the authors' protocol)
+    or ``perturbation`` (rejection, plus perturbations of boundary postures)."""
+    if config.uniform:
+        return "uniform"
+    return "rejection" if config.balance == "none" else "perturbation"
+
+
+def ground_truth(data, margin: float) -> dict:
+    """The ground truth a model was trained on: collision geometry, the collided
+    threshold of its labels and the sampling of its training data."""
+    return {"geometry": data.config.geometry, "collided_below_m": margin,
+            "sampling": sampling(data.config)}
+
+
 def collided_labels(data, margin: float | None) -> tuple[np.ndarray, float]:
     """Labels ``distance < margin`` (default: the dataset's margin), refusing margins
     the stored distances cannot decide or that leave a class too small to learn."""
@@ -235,6 +251,7 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
         network, info = _train_kernel(method, data.features, collided, seed, kernel_size,
                                       hyper)
     card = make_card(robot, data.config.submodel, margin, data.config.near, method, network)
+    card["ground_truth"] = ground_truth(data, margin)
     card["training"] = {"command": command, **info}
     card["dataset"] = _dataset_summary(data_path, data)
     card["code_version"] = code_version()
