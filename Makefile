@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint install clean datasets models
+.PHONY: demo test lint install clean models
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,40 +27,12 @@ test: $(STAMP)
 	$(PY) -m pytest tests
 
 # The shipped models from scratch (hours on 2 cores; every step resumes where it
-# stopped): per submodel a 300k training set and the held-out test sets, then the
-# 1 cm and 3 cm networks, the packed test sets and the metrics in the model cards.
-SUBMODELS := 1 2 3 4 5 6 7 8 9 10
-# 3 cm networks only where a 3 cm boundary exists (see models/icub_v2_5/nn-3cm/set.json)
-SUBMODELS_3CM := 1 2 3 5 6 8
-CLI := $(VENV)/bin/sca-gym
+# stopped): models/icub_v2_5/recipe.json says what is made (dataset sizes, test sets,
+# networks per submodel and set); `sca-gym rebuild` runs it and records the metrics.
 MODELS := models/icub_v2_5
 
-datasets: $(STAMP)
-	for k in $(SUBMODELS); do s=$$(printf %02d $$k); \
-	  $(CLI) dataset --submodel $$k --size 300000 --seed 0 --out data/train/sm$$s --quiet && \
-	  $(CLI) dataset --submodel $$k --size 20000 --uniform --quantize 8 --seed 2000 \
-	    --out data/test/sm$$s-uniform --quiet && \
-	  $(CLI) dataset --submodel $$k --size 50000 --quantize 8 --seed 1000 \
-	    --out data/test/sm$$s-balanced --quiet || exit 1; done
-
-models: datasets
-	mkdir -p $(MODELS)/testsets
-	for k in $(SUBMODELS); do s=$$(printf %02d $$k); \
-	  $(CLI) train --submodel $$k --data data/train/sm$$s --margin 0.01 \
-	    --out $(MODELS)/nn-1cm --quiet || exit 1; \
-	  for kind in balanced uniform; do \
-	    $(CLI) pack data/test/sm$$s-$$kind $(MODELS)/testsets/sm$$s-$$kind.npz && \
-	    $(CLI) evaluate --model-dir $(MODELS)/nn-1cm --submodel $$k \
-	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $$kind || exit 1; done; done
-	for k in $(SUBMODELS_3CM); do s=$$(printf %02d $$k); \
-	  $(CLI) train --submodel $$k --data data/train/sm$$s --margin 0.03 \
-	    --out $(MODELS)/nn-3cm --quiet || exit 1; \
-	  for kind in balanced uniform; do \
-	    $(CLI) evaluate --model-dir $(MODELS)/nn-3cm --submodel $$k \
-	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $$kind && \
-	    $(CLI) evaluate --model-dir $(MODELS)/nn-3cm --submodel $$k --margin 0.01 \
-	      --data $(MODELS)/testsets/sm$$s-$$kind.npz --record $${kind}_truth_1cm \
-	      || exit 1; done; done
+models: $(STAMP)
+	$(VENV)/bin/sca-gym rebuild --recipe $(MODELS)/recipe.json --out $(MODELS) --quiet
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

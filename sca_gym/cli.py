@@ -127,6 +127,23 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rebuild(args: argparse.Namespace) -> int:
+    from .boundary.boundary import models_folder
+    from .learning.recipe import RECIPE, rebuild
+
+    recipe = args.recipe or os.path.join(os.path.dirname(models_folder()), RECIPE)
+    out = args.out or os.path.join(RESULTS, "models")
+    cards = rebuild(recipe, out, args.data_root, args.workers, args.max_minutes,
+                    progress=not args.quiet)
+    for name, by_number in cards.items():
+        for k, card in by_number.items():
+            m = card["metrics"]
+            print(f"{name} submodel {k:>2}: " + ", ".join(
+                f"{kind} {m[kind]['accuracy']:.4f}" for kind in m if "_truth_" not in kind))
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from .learning.study import Variant, run_variant, study_table
 
@@ -600,6 +617,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "rejected on the uniform held-out sets")
     p.add_argument("--margin", default="1cm")
     p.set_defaults(func=cmd_models)
+
+    p = sub.add_parser("rebuild", help="run a model recipe: datasets, test sets, training, "
+                       "metrics (resumable)")
+    p.add_argument("--recipe", help="recipe file (default: the shipped icub_v2_5 one)")
+    p.add_argument("--out", help="model collection folder (default: results/models; the "
+                   "shipped one is written only when named)")
+    p.add_argument("--data-root", default="data", help="datasets go to DATA_ROOT/train, /test")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--max-minutes", type=float, default=15.0, help="per network")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_rebuild)
 
     p = sub.add_parser("study", help="factor study: train one variant of today's setting "
                        "and judge it on the held-out sets (or --table)")

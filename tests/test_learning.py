@@ -231,3 +231,36 @@ def test_a_study_variant_is_judged_by_bucket_and_resumes(data, tmp_path, monkeyp
     assert "| 4 | tiny | exact | 0k |" in study_table(str(tmp_path))
     with pytest.raises(ValueError, match="fewer than"):
         run_variant(Variant("big", 4, data[0], records=10**6), str(tmp_path))
+
+
+def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, capsys):
+    # The recipe is the whole making of a model collection: datasets, packed test sets,
+    # one network per submodel at its own widths, metrics in the cards; run twice, the
+    # second run trains nothing.
+    recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100, "size_of": {"9": 400}},
+              "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
+              "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "hidden": [8, 4],
+                                  "max_epochs": 3}}}
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    out, data = tmp_path / "models", tmp_path / "data"
+    argv = ["rebuild", "--recipe", str(path), "--out", str(out), "--data-root", str(data),
+            "--workers", "1", "--quiet"]
+    assert main(argv) == 0
+    card_path = out / "nn-1cm" / "sm09.json"
+    card = json.loads(card_path.read_text())
+    assert card["architecture"]["widths"] == [9, 8, 4, 2]
+    assert card["dataset"]["records"] == 400
+    assert card["ground_truth"] == {"geometry": "exact", "collided_below_m": 0.01,
+                                    "sampling": "perturbation"}
+    assert card["metrics"]["balanced"]["sampling"] == "perturbation"
+    assert "--size 400" in card["recipe"]["dataset_command"]
+    assert (out / "testsets" / "sm09-balanced.npz").exists()
+    trained = card["training"]["seconds"]
+    assert main(argv) == 0
+    assert json.loads(card_path.read_text())["training"]["seconds"] == trained
+    assert "nn-1cm submodel  9: balanced" in capsys.readouterr().out
+    recipe["tests"]["balanced"]["seed"] = 1001  # the packed set no longer fits the recipe
+    path.write_text(json.dumps(recipe))
+    assert main(argv) == 2
+    assert "other options than the recipe's (seed: 1000 != 1001)" in capsys.readouterr().err

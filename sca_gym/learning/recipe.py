@@ -1,0 +1,159 @@
+"""The recipe of a shipped model collection, as data, and the run that rebuilds it.
+
+A recipe (``models/<robot>/recipe.json``) says, per submodel, how large its training
+dataset is; which held-out test sets are drawn and how; and, per model set
+(``nn-1cm``, ``nn-3cm``), the collided threshold, the submodels and each one's hidden
+widths. :func:`rebuild` runs it: it generates every dataset (resuming or growing what is
+on disk), packs the test sets, trains each network whose card does not already record
+the recipe's configuration on the same data, and records the held-out metrics in the
+cards. Interrupted, the same call goes on where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .network import HIDDEN
+
+RECIPE = "recipe.json"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A parsed ``recipe.json`` (see the shipped one for every field)."""
+
+    train: dict  #: dataset options of the training sets; "size_of": {submodel: size}
+    tests: dict  #: kind -> dataset options of a held-out set
+    sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
+    geometry: str = "exact"
+
+    @classmethod
+    def read(cls, path: str) -> Recipe:
+        from ..io import read_json
+
+        raw = read_json(path, "it is not a readable recipe")
+        if raw is None:
+            raise ValueError(f"no recipe at {path}")
+        missing = {"train", "tests", "sets"} - set(raw)
+        if missing:
+            raise ValueError(f"{path}: the recipe lacks {sorted(missing)}")
+        return cls(raw["train"], raw["tests"], raw["sets"], raw.get("geometry", "exact"))
+
+    def train_options(self, number: int) -> dict:
+        opts = {k: v for k, v in self.train.items() if k != "size_of"}
+        opts["size"] = int(self.train.get("size_of", {}).get(str(number), opts["size"]))
+        return opts
+
+    def hidden(self, name: str, number: int) -> tuple[int, ...]:
+        spec = self.sets[name]
+        return tuple(spec.get("hidden_of", {}).get(str(number), spec.get("hidden", HIDDEN)))
+
+    def submodels(self) -> list[int]:
+        return sorted({k for spec in self.sets.values() for k in spec["submodels"]})
+
+
+def _dataset_args(options: dict) -> list[str]:
+    """``sca-gym dataset`` options equivalent to ``options`` (for the cards)."""
+    out = []
+    for k, v in options.items():
+        flag = "--" + k.replace("_", "-")
+        if v is True:
+            out.append(flag)
+        elif v not in (False, None):
+            out += [flag, str(v)]
+    return out
+
+
+def _config(number: int, options: dict, geometry: str):
+    from ..dataset import DatasetConfig
+
+    opts = dict(options)
+    if opts.pop("uniform", False):
+        opts["ratios"] = None
+    return DatasetConfig(submodel=number, geometry=geometry, **opts)
+
+
+def _up_to_date(card_path: str, config: dict, data_hash: str) -> bool:
+    if not os.path.exists(card_path):
+        return False
+    with open(card_path) as fh:
+        card = json.load(fh)
+    t = card.get("training", {})
+    return (t.get("config", {}).get("hidden") == list(config["hidden"])
+            and t.get("config", {}).get("seed") == config["seed"]
+            and card.get("dataset", {}).get("content_hash") == data_hash)
+
+
+def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 2,
+            max_minutes: float = 15.0, progress: bool = True,
+            log: Callable[[str], None] = print) -> dict:
+    """Run the recipe: datasets under ``data_root``, model sets and packed test sets
+    under ``out``. Returns ``{set name: {submodel: card}}``."""
+    from ..dataset import generate_dataset, load_dataset, pack_dataset
+    from ..io import write_json
+    from ..robot import ICub
+    from .evaluate import evaluate_model
+    from .model import model_files
+    from .train import TrainConfig, train_model
+
+    recipe = Recipe.read(recipe_path)
+    robot = ICub()
+    suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
+    tests_dir = os.path.join(out, "testsets")
+    os.makedirs(tests_dir, exist_ok=True)
+    for k in recipe.submodels():
+        folder = os.path.join(data_root, "train", f"sm{k:02d}{suffix}")
+        generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
+                         workers=workers, progress=progress, log=log)
+        for kind, options in recipe.tests.items():
+            packed = os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz")
+            config = _config(k, options, recipe.geometry)
+            if os.path.exists(packed):
+                diff = config.differences(load_dataset(packed).config)
+                if diff:
+                    raise ValueError(f"{packed} was drawn with other options than the "
+                                     f"recipe's ({'; '.join(diff)}); move it away")
+                continue
+            src = os.path.join(data_root, "test", f"sm{k:02d}{suffix}-{kind}")
+            generate_dataset(config, src, workers=workers, progress=progress, log=log)
+            pack_dataset(load_dataset(src), packed)
+    cards: dict = {}
+    for name, spec in recipe.sets.items():
+        target = os.path.join(out, name)
+        margin = float(spec["margin"])
+        for k in spec["submodels"]:
+            data = os.path.join(data_root, "train", f"sm{k:02d}{suffix}")
+            config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
+                                 max_epochs=int(spec.get("max_epochs", 400)),
+                                 max_minutes=max_minutes)
+            card_path = model_files(target, k)[1]
+            if not _up_to_date(card_path, config.to_dict(), load_dataset(data).content_hash):
+                command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", data,
+                                      "--margin", str(margin), "--hidden",
+                                      *map(str, config.hidden), "--out", target])
+                log(f"{name}: training submodel {k} ({'-'.join(map(str, config.hidden))})")
+                train_model(data, target, margin=margin, config=config, command=command,
+                            progress=progress, submodel=k)
+            from .model import load_model
+
+            model = load_model(target, k, robot)
+            truths = {"": margin, **{f"_truth_{t * 100:g}cm": t
+                                     for t in spec.get("also_judged_at", [])}}
+            for kind in recipe.tests:
+                for tag, at in truths.items():
+                    model.card["metrics"][kind + tag] = evaluate_model(
+                        model, os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz"), at)
+            model.card["recipe"] = {"file": os.path.basename(recipe_path), "set": name,
+                                    "dataset_command": shlex.join(
+                                        ["sca-gym", "dataset", "--submodel", str(k),
+                                         *_dataset_args(recipe.train_options(k)),
+                                         *_dataset_args({"geometry": recipe.geometry}
+                                                        if suffix else {}),
+                                         "--out", data])}
+            write_json(model.card, card_path)
+            cards.setdefault(name, {})[k] = model.card
+    return cards
