@@ -134,7 +134,7 @@ def cmd_rebuild(args: argparse.Namespace) -> int:
     recipe = args.recipe or os.path.join(os.path.dirname(models_folder()), RECIPE)
     out = args.out or os.path.join(RESULTS, "models")
     cards = rebuild(recipe, out, args.data_root, args.workers, args.max_minutes,
-                    progress=not args.quiet)
+                    progress=not args.quiet, only=args.submodels)
     for name, by_number in cards.items():
         for k, card in by_number.items():
             m = card["metrics"]
@@ -626,6 +626,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data-root", default="data", help="datasets go to DATA_ROOT/train, /test")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--max-minutes", type=float, default=15.0, help="per network")
+    p.add_argument("--submodels", type=int, nargs="+", help="these submodels only "
+                   "(default: every one of the recipe)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_rebuild)
 

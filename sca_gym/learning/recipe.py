@@ -90,9 +90,10 @@ def _up_to_date(card_path: str, config: dict, data_hash: str) -> bool:
 
 def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 2,
             max_minutes: float = 15.0, progress: bool = True,
-            log: Callable[[str], None] = print) -> dict:
+            log: Callable[[str], None] = print, only: list[int] | None = None) -> dict:
     """Run the recipe: datasets under ``data_root``, model sets and packed test sets
-    under ``out``. Returns ``{set name: {submodel: card}}``."""
+    under ``out`` (``only``: for these submodels alone). Returns ``{set name:
+    {submodel: card}}``."""
     from ..dataset import generate_dataset, load_dataset, pack_dataset
     from ..io import write_json
     from ..robot import ICub
@@ -105,7 +106,8 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
     tests_dir = os.path.join(out, "testsets")
     os.makedirs(tests_dir, exist_ok=True)
-    for k in recipe.submodels():
+    keep = (lambda k: True) if only is None else (lambda k: k in only)
+    for k in filter(keep, recipe.submodels()):
         folder = os.path.join(data_root, "train", f"sm{k:02d}{suffix}")
         generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
                          workers=workers, progress=progress, log=log)
@@ -125,7 +127,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     for name, spec in recipe.sets.items():
         target = os.path.join(out, name)
         margin = float(spec["margin"])
-        for k in spec["submodels"]:
+        for k in filter(keep, spec["submodels"]):
             data = os.path.join(data_root, "train", f"sm{k:02d}{suffix}")
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
