@@ -9,10 +9,7 @@ PACKAGES = {"sca_gym": "sca_gym", "envs": "sca_gym.envs", "planners": "sca_gym.p
             "models": "sca_gym.models"}
 EXTENSIONS = {"sca_gym.boundary._native"}  #: compiled modules: leaves of the graph
 #: modules allowed past ~400 lines, and why
-LONG = {
-    "sca_gym.cli": "the command line: 27 commands' parsers and handlers (to be split into "
-                   "a package of command groups)",
-}
+LONG: dict[str, str] = {}
 
 
 def _modules() -> dict[str, str]:

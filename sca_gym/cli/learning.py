@@ -1,0 +1,333 @@
+"""Data and learning: dataset, pack, train, evaluate, report, models, rebuild, study,
+stamp-weights."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+from .common import RESULTS, robot_of
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from ..dataset import DatasetConfig, generate_dataset
+    from ..labels import COLLIDED, NEAR
+
+    config = DatasetConfig(
+        submodel=args.submodel, size=args.size, seed=args.seed, margin=args.margin,
+        near_band=args.near_band if args.near_band is not None else NEAR - COLLIDED,
+        ratios=None if args.uniform else tuple(args.ratios), balance=args.balance,
+        budget=args.budget, chunk_size=args.chunk_size, quantize=args.quantize,
+        geometry=args.geometry,
+        robot=args.model)
+    manifest = generate_dataset(config, args.out, workers=args.workers, backend=args.backend,
+                                ray_address=args.ray_address, progress=not args.quiet)
+    dep = manifest["departure_from_uniform"]
+    print(f"{args.out}: {manifest['records']} records {manifest['counts']}; uniform label "
+          f"rates {dep['uniform_label_rates']}; perturbed share {dep['perturbed_share']:.2f}")
+    return 0
+
+
+def cmd_pack(args: argparse.Namespace) -> int:
+    from ..dataset import load_dataset, pack_dataset
+
+    size = pack_dataset(load_dataset(args.dataset), args.file)
+    print(f"wrote {args.file} ({size / 1e6:.2f} MB)")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import shlex
+
+    from ..learning import TrainConfig, train_model
+
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    config = TrainConfig(seed=args.seed, hidden=tuple(args.hidden), max_epochs=args.max_epochs,
+                         max_minutes=args.max_minutes, device=args.device)
+    model = train_model(args.data, args.out, method=args.method, margin=args.margin,
+                        config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
+                        progress=not args.quiet, kernel_size=args.kernel_size,
+                        submodel=args.submodel)
+    t = model.card["training"]
+    print(f"submodel {args.submodel} ({args.method}): training accuracy "
+          f"{t['train_accuracy']:.4f}, {t['seconds']:.0f} s; wrote {args.out}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from ..io import write_json
+    from ..learning import evaluate_model, load_model, model_files
+
+    model = load_model(args.model_dir, args.submodel, robot_of(args))
+    metrics = evaluate_model(model, args.data, args.margin)
+    print(f"submodel {args.submodel} on {args.data} ({metrics['samples']} postures, margin "
+          f"{metrics['margin_m']} m):")
+    for k in ("accuracy", "TPR", "TNR", "TN", "TP", "FN", "FP", "false_free_rate"):
+        print(f"  {k:<16}{metrics[k]:.4f}")
+    if args.record:
+        model.card.setdefault("metrics", {})[args.record] = metrics
+        write_json(model.card, model_files(args.model_dir, args.submodel)[1])
+        print(f"recorded as metrics.{args.record} in the model card")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from ..learning import TrainConfig
+    from ..learning.report import merge_reports, run_report
+
+    if args.merge:
+        merge_reports(args.merge, args.out)
+    else:
+        run_report(args.data_root, args.out, methods=tuple(args.methods),
+                   repetitions=args.repetitions, test_size=args.test_size,
+                   kernel_size=args.kernel_size,
+                   submodels=tuple(args.submodels) if args.submodels else None,
+                   margin=args.margin, config=TrainConfig(max_epochs=args.max_epochs))
+    print(open(os.path.join(args.out, "tables.md")).read())
+    print(f"wrote {args.out}/report.json and {args.out}/tables.md")
+    return 0
+
+
+def cmd_models(args: argparse.Namespace) -> int:
+    from ..boundary import Boundary
+    from ..learning import evaluate_boundary
+    from ..learning.paper import TABLE_VI, paper_row
+    from ..submodels import SUBMODELS
+
+    boundary = Boundary.load(args.models, args.margin, robot_of(args))
+    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
+    print(f"{boundary.folder}: metrics on the held-out sets in {testsets}; paper = Table VI "
+          f"test accuracy / TNR")
+    print("| SM | network | params | epochs | train s | balanced acc | TPR | TNR | "
+          "uniform acc | uniform false-free | paper acc / TNR |")
+    print("|" + "---|" * 11)
+    rows = []
+    for sm in SUBMODELS:
+        card = boundary.cards.get(sm.number)
+        if card is not None:
+            m, t = card.get("metrics", {}), card["training"]
+            net, params = "own", str(card["n_parameters"])
+            epochs, secs = str(t["epochs"]), f"{t['seconds']:.0f}"
+        else:  # mirrored through the partner's network
+            m = {kind: evaluate_boundary(boundary, sm.number, os.path.join(
+                testsets, f"sm{sm.number:02d}-{kind}.npz"), boundary.margins[sm.number])
+                for kind in ("balanced", "uniform")}
+            net, params, epochs, secs = f"mirror of {sm.mirror_of}", "-", "-", "-"
+        if boundary.margins[sm.number] != boundary.margin:
+            net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
+        b, u = m.get("balanced", {}), m.get("uniform", {})
+        nan = float("nan")
+        ref = paper_row(TABLE_VI, sm.number)
+        rows.append((b.get("accuracy", nan), b.get("TNR", nan)))
+        print(f"| {sm.number} | {net} | {params} | {epochs} | {secs} | "
+              f"{b.get('accuracy', nan):.4f} | {b.get('TPR', nan):.4f} | "
+              f"{b.get('TNR', nan):.4f} | {u.get('accuracy', nan):.4f} | "
+              f"{u.get('false_free_rate', nan):.4f} | {ref[3]:.3f} / {ref[5]:.3f} |")
+    acc, tnr = np.mean(rows, axis=0)
+    print(f"| mean | | | | | {acc:.4f} | | {tnr:.4f} | | | 0.990 / 0.995 |")
+    if args.gamma_margins:
+        _print_gamma_margins(boundary, testsets, args.gamma_margins)
+    return 0
+
+
+def _print_gamma_margins(boundary, testsets: str, margins: list[float]) -> None:
+    from ..learning import gamma_margin_rates
+    from ..submodels import SUBMODELS
+
+    print("\nValidity margins on Gamma, uniform held-out sets: collided records passed as "
+          "valid (Gamma > m) / free records rejected (Gamma <= m)")
+    print("| SM | " + " | ".join(f"m = {m:g}" for m in margins) + " |")
+    print("|" + "---|" * (len(margins) + 1))
+    passed, collided = np.zeros(len(margins)), 0
+    for sm in SUBMODELS:
+        r = gamma_margin_rates(boundary, sm.number, os.path.join(
+            testsets, f"sm{sm.number:02d}-uniform.npz"), margins, boundary.margins[sm.number])
+        passed += [x["false_free"] * r["collided"] for x in r["rates"]]
+        collided += r["collided"]
+        print(f"| {sm.number} | " + " | ".join(
+            f"{100 * x['false_free']:.1f} % / {100 * x['rejected_free']:.1f} %"
+            for x in r["rates"]) + " |")
+    print("| all collided | " + " | ".join(f"{100 * v / collided:.1f} %" for v in passed)
+          + " |")
+
+
+def cmd_rebuild(args: argparse.Namespace) -> int:
+    from ..boundary.boundary import models_folder
+    from ..learning.recipe import RECIPE, rebuild
+
+    recipe = args.recipe or os.path.join(os.path.dirname(models_folder()), RECIPE)
+    out = args.out or os.path.join(RESULTS, "models")
+    cards = rebuild(recipe, out, args.data_root, args.workers, args.max_minutes,
+                    progress=not args.quiet, only=args.submodels)
+    for name, by_number in cards.items():
+        for k, card in by_number.items():
+            m = card["metrics"]
+            print(f"{name} submodel {k:>2}: " + ", ".join(
+                f"{kind} {m[kind]['accuracy']:.4f}" for kind in m if "_truth_" not in kind))
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from ..learning.study import Variant, run_variant, study_table
+
+    if args.table:
+        print(study_table(args.out))
+        return 0
+    if args.rescore:
+        from ..learning.study import rescore
+
+        print(f"rescored {len(rescore(args.out))} saved variants in {args.out}")
+        return 0
+    if args.submodel is None or args.data is None or args.name is None:
+        print("sca-gym study: --submodel, --data and --name are needed to run a variant "
+              "(or --table to print the study)", file=sys.stderr)
+        return 2
+    variant = Variant(args.name, args.submodel, args.data, args.records, args.threshold,
+                      tuple(args.hidden), args.seed, args.max_minutes, args.max_epochs,
+                      args.geometry)
+    r = run_variant(variant, args.out, progress=not args.quiet)
+    tests = ", ".join(f"{k} {m['accuracy']:.4f}" for k, m in r["tests"].items())
+    print(f"submodel {args.submodel} {args.name}: train {r['train']['accuracy']:.4f}, "
+          f"{tests}; wrote {args.out}")
+    return 0
+
+
+def cmd_stamp_weights(args: argparse.Namespace) -> int:
+    from ..learning.model import stamp_weights
+
+    changed = stamp_weights(args.folder)
+    for path in changed:
+        print(f"stamped {path}")
+    print(f"{len(changed)} card(s) stamped in {args.folder}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add this module's subcommands to the ``sca-gym`` parser's ``sub``."""
+    p = sub.add_parser("dataset", help="generate (or resume) a submodel's dataset")
+    p.add_argument("--submodel", type=int, required=True, help="1..10 (paper Table I)")
+    p.add_argument("--size", type=int, required=True, help="number of records")
+    p.add_argument("--out", required=True, help="dataset folder (created; resumable)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="worker processes (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", help="address of a running Ray cluster (ray backend)")
+    p.add_argument("--margin", type=float, default=0.01,
+                   help="collided threshold in metres (default: %(default)s)")
+    p.add_argument("--near-band", type=float,
+                   help="width of the near band above the margin, m (default 0.04)")
+    p.add_argument("--ratios", type=float, nargs=3, default=(0.5, 0.35, 0.15),
+                   metavar=("COLLIDED", "NEAR", "FREE"), help="bucket shares")
+    p.add_argument("--uniform", action="store_true",
+                   help="keep every uniform sample (unbalanced test sets)")
+    p.add_argument("--balance", choices=("perturb", "none"), default="perturb",
+                   help="balancing heuristic for buckets uniform sampling fills slowly")
+    p.add_argument("--budget", type=int, default=50, help="max proposals per record")
+    p.add_argument("--chunk-size", type=int, default=2000)
+    p.add_argument("--quantize", type=int, help="snap features to 2**bits grid cells")
+    p.add_argument("--geometry", choices=("exact", "hand-hull", "hand-box"), default="exact",
+                   help="ground-truth collision geometry: exact meshes, or the hands as "
+                        "their convex hull or bounding box")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_dataset)
+    p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
+    p.add_argument("dataset", help="dataset folder")
+    p.add_argument("file", help="output .npz")
+    p.set_defaults(func=cmd_pack)
+    p = sub.add_parser("train", help="learn a submodel's boundary function Gamma")
+    p.add_argument("--submodel", type=int, required=True)
+    p.add_argument("--method", choices=("nn", "svm", "sparse-svm"), default="nn")
+    p.add_argument("--kernel-size", type=int, default=20000,
+                   help="records the svm / sparse-svm is trained on")
+    p.add_argument("--data", required=True, help="dataset folder or packed file")
+    p.add_argument("--out", required=True, help="model folder (smNN.npz + smNN.json)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--margin", type=float, help="collided threshold, m (default: the "
+                   "dataset's)")
+    p.add_argument("--hidden", type=int, nargs="+", default=[50, 30, 10],
+                   help="hidden widths of the network (the paper's: 50 30 10)")
+    p.add_argument("--max-epochs", type=int, default=400)
+    p.add_argument("--max-minutes", type=float, default=15.0)
+    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
+    p.add_argument("--threads", type=int, help="CPU threads of torch (default: torch's)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+    p = sub.add_parser("evaluate", help="metrics of a model on a held-out dataset")
+    p.add_argument("--model-dir", required=True, help="model folder (smNN.npz + .json)")
+    p.add_argument("--submodel", type=int, required=True)
+    p.add_argument("--data", required=True, help="dataset folder or packed file")
+    p.add_argument("--margin", type=float, help="truth threshold, m (default: the model's)")
+    p.add_argument("--record", help="store the metrics in the model card under this name")
+    p.set_defaults(func=cmd_evaluate)
+    p = sub.add_parser("report", help="the paper's protocol: Tables II and IV-VI")
+    p.add_argument("--data-root", default="data/train", help="folder of smNN datasets")
+    p.add_argument("--out", default="results", help="folder for report.json, tables.md")
+    p.add_argument("--methods", nargs="+", default=["nn", "svm", "sparse-svm"],
+                   choices=("nn", "svm", "sparse-svm"))
+    p.add_argument("--repetitions", type=int, default=5)
+    p.add_argument("--test-size", type=int, default=30000)
+    p.add_argument("--kernel-size", type=int, default=20000,
+                   help="training rows of the SVM (the budgeted RBF expansion uses all)")
+    p.add_argument("--submodels", type=int, nargs="+")
+    p.add_argument("--margin", type=float)
+    p.add_argument("--max-epochs", type=int, default=400)
+    p.add_argument("--merge", nargs="+", metavar="REPORT_JSON",
+                   help="instead of running: merge these report.json files (same settings, "
+                        "e.g. one run per method or per core) into --out, with the tables")
+    p.set_defaults(func=cmd_report)
+    p = sub.add_parser("models", help="the shipped models and their held-out metrics")
+    p.add_argument("--models", default="icub_v2_5", help="model set name or folder")
+    p.add_argument("--gamma-margins", type=float, nargs="+", metavar="M",
+                   help="also tabulate validity margins on Gamma: collided passed / free "
+                        "rejected on the uniform held-out sets")
+    p.add_argument("--margin", default="1cm")
+    p.set_defaults(func=cmd_models)
+    p = sub.add_parser("rebuild", help="run a model recipe: datasets, test sets, training, "
+                       "metrics (resumable)")
+    p.add_argument("--recipe", help="recipe file (default: the shipped icub_v2_5 one)")
+    p.add_argument("--out", help="model collection folder (default: results/models; the "
+                   "shipped one is written only when named)")
+    p.add_argument("--data-root", default="data", help="datasets go to DATA_ROOT/train, /test")
+    p.add_argument("--workers", type=int, default=2, help="dataset worker processes")
+    p.add_argument("--max-minutes", type=float, default=15.0, help="per network")
+    p.add_argument("--submodels", type=int, nargs="+", help="these submodels only "
+                   "(default: every one of the recipe)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_rebuild)
+    p = sub.add_parser("study", help="factor study: train one variant of today's setting "
+                       "and judge it on the held-out sets (or --table)")
+    p.add_argument("--name", help="variant name (result: OUT/smNN-NAME.json; an existing "
+                   "result is kept)")
+    p.add_argument("--submodel", type=int)
+    p.add_argument("--data", help="training dataset folder or packed file")
+    p.add_argument("--records", type=int, default=300_000,
+                   help="first records of the dataset to use, 10%% of them for validation "
+                        "(default: %(default)s, the shipped models' 270k + 30k)")
+    p.add_argument("--threshold", type=float, default=0.01,
+                   help="collided below this distance, m (default: %(default)s)")
+    p.add_argument("--hidden", type=int, nargs="+", default=[50, 30, 10],
+                   help="hidden widths (default: the paper's 50 30 10)")
+    p.add_argument("--seed", type=int, default=0, help="(default: %(default)s)")
+    p.add_argument("--max-minutes", type=float, default=15.0, help="(default: %(default)s)")
+    p.add_argument("--max-epochs", type=int, default=400, help="(default: %(default)s)")
+    p.add_argument("--out", default="results/study", help="(default: %(default)s)")
+    p.add_argument("--geometry", choices=("exact", "hand-hull", "hand-box"), default="exact",
+                   help="ground-truth geometry of the training data (the held-out "
+                        "postures are relabelled in it)")
+    p.add_argument("--table", action="store_true", help="print the table of OUT and exit")
+    p.add_argument("--rescore", action="store_true",
+                   help="judge the saved variant networks of OUT on today's held-out sets")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_study)
+    p = sub.add_parser("stamp-weights", help="add the weights' SHA-256 to model cards that "
+                       "lack one (only for weights known to be the cards' own)")
+    p.add_argument("folder", help="model folder (smNN.npz + smNN.json)")
+    p.set_defaults(func=cmd_stamp_weights)
