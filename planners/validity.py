@@ -41,18 +41,20 @@ class LearnedValidity:
         self.problem = problem
         self.boundary = boundary or Boundary.load(robot=problem.robot, backend="native")
         self.margin = check_number("margin", margin)
-        self.rows = np.array(problem.submodels()) - 1
+        self.submodels = tuple(problem.submodels())
+        self.rows = np.array(self.submodels) - 1  # their rows in Gamma's (10,)
         self.checks = 0
         self.certifier = SegmentCertifier(self)
 
     def gamma_q(self, q: np.ndarray) -> np.ndarray:
         """Gamma of the relevant submodels at posture ``q`` (29,)."""
-        return self.boundary.gamma_and_grad_unchecked(q, False)[0][self.rows]
+        return self.boundary.gamma_of(q, self.submodels, check=False)
 
     def gamma_and_grad(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gamma (k,) and its gradient over the planned joints (k, dim)."""
-        g, grad = self.boundary.gamma_and_grad_unchecked(self.problem.full(x), True)
-        return g[self.rows], grad[self.rows][:, self.problem.joints]
+        g, grad = self.boundary.gamma_of(self.problem.full(x), self.submodels, grad=True,
+                                         check=False)
+        return g, grad[:, self.problem.joints]
 
     def valid(self, x: np.ndarray) -> bool:
         self.checks += 1

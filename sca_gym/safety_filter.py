@@ -34,7 +34,6 @@ import numpy as np
 
 from .boundary import Boundary
 from .checks import check_action, check_number
-from .constraints import FLOOR
 from .qp import QPSolver, make_solver
 
 
@@ -67,6 +66,7 @@ class SafetyFilter(gym.ActionWrapper):
         self.skip_inactive = skip_inactive
         robot = self.boundary.robot
         self._joints = _active_joints(base.active_joints, robot.n_joints)
+        self._rows = self.boundary.rows(self._joints, self.margin)  # eq. 6, active joints
         self._lower, self._upper = robot.lower[self._joints], robot.upper[self._joints]
         n = len(self._joints)
         self._H = 2.0 * np.eye(n)
@@ -88,19 +88,16 @@ class SafetyFilter(gym.ActionWrapper):
         if not 0.0 < scale < math.inf:
             raise ValueError(f"the env's action_scale is {scale}; it must be > 0 and finite")
         act = np.empty(shape, self.action_space.dtype)  # filled in when no QP is needed
-        args = (self._joints, self._lower, self._upper, scale, self.margin, _EXP_FLOOR, act)
-        packed = self.boundary.packed
-        if packed is not None:  # Gamma evaluated inside the same compiled call
-            out = _kernels()["step"](q, a, *args, *packed)
-        else:
-            gamma, grad = self.boundary.gamma_and_grad_unchecked(
-                q.astype(self.boundary.dtype), True)
-            out = _kernels()["terms"](q, a, gamma, grad, *args)
-        code, u, lo, hi, boxed, C, d, inactive, min_gamma, change = out
-        if code == _BAD_ACTION:
+        try:
+            C, d = self._rows(q)
+        except ValueError:
+            raise ValueError("the env's posture contains NaN or inf; reset the env") from None
+        min_gamma = self._rows.min_gamma
+        out = _box()(q, a, C, d, min_gamma, self._joints, self._lower, self._upper, scale,
+                     act)
+        ok, u, lo, hi, boxed, inactive, change = out
+        if not ok:
             check_action(action, shape)  # raises with the usual message
-        if code == _BAD_POSTURE:
-            raise ValueError("the env's posture contains NaN or inf; reset the env")
         status, solver_status = "ok", "rows inactive"
         if not (self.skip_inactive and inactive):  # act holds boxed / scale otherwise
             res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
@@ -123,7 +120,6 @@ class SafetyFilter(gym.ActionWrapper):
         return obs, reward, terminated, truncated, info
 
 
-_EXP_FLOOR = math.exp(FLOOR)  # the rows' floor, collision_rows' default
 _POSTURE = (29,)
 
 
@@ -147,38 +143,30 @@ def _active_joints(joints, n: int) -> np.ndarray:
         raise ValueError(f"env.unwrapped.active_joints must be distinct indices in "
                          f"0..{n - 1}, got {arr.tolist()}")
     return arr.astype(np.int64)
-_OK, _BAD_ACTION, _BAD_POSTURE = 0, 1, 2
-_KERNELS: dict | None = None
+_BOX = None
 
 
-def _kernels() -> dict:
-    """The filter's per-step work, compiled: ``terms`` from Gamma and its gradient, and
-    ``step``, which evaluates them with the compiled Gamma kernel first.
-
-    ``terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor, act)``
-    returns ``(code, u, lo, hi, boxed, C, d, inactive, min_gamma, change)``: u the
-    clipped action in rad, the step's box ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)``
-    on the active joints, u projected on it, the rows ``C dq <= d``
-    (:func:`~sca_gym.constraints.collision_rows`), whether the projection satisfies them
-    all, and ``|boxed - u|``; ``act`` receives ``boxed / s``, the filtered action when no
-    QP is needed. One call instead of some twenty numpy calls, which right after a
-    physics step (cold caches) cost more than the arithmetic."""
-    global _KERNELS
-    if _KERNELS is None:
+def _box():
+    """The filter's per-step work after Gamma's rows, compiled:
+    ``box(q, a, C, d, min_gamma, joints, lower, upper, scale, act) -> (ok, u, lo, hi,
+    boxed, inactive, change)``: u the clipped action in rad, the step's box
+    ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)`` on the active joints, u projected on
+    it, whether the projection satisfies every row ``C dq <= d``, and ``|boxed - u|``;
+    ``act`` receives ``boxed / s``, the filtered action when no QP is needed; ok is
+    False for a non-finite action. One call instead of some twenty numpy calls, which
+    right after a physics step (cold caches) cost more than the arithmetic."""
+    global _BOX
+    if _BOX is None:
         import numba
 
-        from .constraints import kernels as constraint_kernels
-
-        rows, rows_at = constraint_kernels()["rows"], constraint_kernels()["rows_at"]
-
         @numba.njit(cache=True, nogil=True)
-        def box(q, a, C, d, gamma, joints, lower, upper, scale,
+        def box(q, a, C, d, min_gamma, joints, lower, upper, scale,
                 act):  # pragma: no cover - compiled
             n = len(joints)
             u, lo, hi, boxed = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
             for j in range(n):
                 if not np.isfinite(a[j]):
-                    return _BAD_ACTION, u, lo, hi, boxed, C, d, False, 0.0, 0.0
+                    return False, u, lo, hi, boxed, False, 0.0
             change = 0.0
             for j in range(n):
                 qj = q[joints[j]]
@@ -194,24 +182,7 @@ def _kernels() -> dict:
                 for j in range(n):
                     s += C[i, j] * boxed[j]
                 inactive = inactive and s <= d[i]
-            return (_OK, u, lo, hi, boxed, C, d, inactive, np.float64(gamma.min()),
-                    np.sqrt(change))
+            return True, u, lo, hi, boxed, inactive, np.sqrt(change)
 
-        @numba.njit(cache=True, nogil=True)
-        def terms(q, a, gamma, grad, joints, lower, upper, scale, margin, exp_floor,
-                  act):  # pragma: no cover - compiled
-            C, d = rows(gamma, grad, joints, margin, exp_floor)
-            return box(q, a, C, d, gamma, joints, lower, upper, scale, act)
-
-        @numba.njit(cache=True, nogil=True)
-        def step(q, a, joints, lower, upper, scale, margin, exp_floor, act, params,
-                 ints):  # pragma: no cover - compiled
-            C, d, gamma, finite = rows_at(q, params, ints, joints, margin, exp_floor)
-            if not finite:
-                n = len(joints)
-                return (_BAD_POSTURE, np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-                        C, d, False, 0.0, 0.0)
-            return box(q, a, C, d, gamma, joints, lower, upper, scale, act)
-
-        _KERNELS = {"terms": terms, "step": step}
-    return _KERNELS
+        _BOX = box
+    return _BOX

@@ -5,6 +5,7 @@ import pytest
 
 from sca_gym import SUBMODELS, Boundary, submodel
 from sca_gym.learning import Network
+from sca_gym.postures import posture
 
 
 def _network(dim: int, rng: np.random.Generator) -> Network:
@@ -324,3 +325,32 @@ def test_queries_and_bad_input(boundary, robot):
         Boundary({1: _network(14, np.random.default_rng(0))}, robot)
     with pytest.raises(ValueError, match="unknown backend"):
         Boundary({}, robot, backend="jax")
+
+
+def test_gamma_rows_are_eq6_on_every_kernel_and_gamma_of_picks_submodels(robot):
+    # One door for the rows: whichever kernel serves (native C, numpy), C = -dGamma/dq
+    # on the chosen columns (zero on -1) and d = ln(max(Gamma - m + 1, e^floor)).
+    from sca_gym.constraints import collision_rows
+
+    q = posture("home", robot)
+    columns = np.array([-1, -1, 15, 16, 17, 18])
+    for backend in ("native", "numpy"):
+        boundary = Boundary.load(robot=robot, backend=backend)
+        rows = boundary.rows(columns, margin=0.5)
+        C, d = rows(q)
+        gamma, grad = boundary.gamma_and_grad(q)
+        C_ref, d_ref = collision_rows(gamma, grad, margin=0.5, columns=columns)
+        np.testing.assert_allclose(C, C_ref, atol=1e-9)
+        np.testing.assert_allclose(d, d_ref, atol=1e-9)
+        assert rows.min_gamma == pytest.approx(gamma.min())
+        np.testing.assert_array_equal(boundary.gamma_of(q, [4, 1]), gamma[[3, 0]])
+        g, dg = boundary.gamma_of(q, (7,), grad=True)
+        np.testing.assert_array_equal(dg, grad[[6]])
+        bad = q.copy()
+        bad[3] = np.nan
+        with pytest.raises(ValueError, match="NaN or inf"):
+            rows(bad)
+    with pytest.raises(ValueError, match="numbers 1 to 10"):
+        boundary.gamma_of(q, [0])
+    with pytest.raises(ValueError, match="joint indices"):
+        boundary.rows([29])

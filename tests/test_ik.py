@@ -194,7 +194,7 @@ _FORKED = {}  # what a forked child inherits
 def _rows_in_child(q):
     rows = _FORKED["rows"]
     rows.start(q)  # the parent's worker thread is not in the child: it starts its own
-    return rows.threaded, rows.rows(q)
+    return rows.threaded, rows(q)
 
 
 def test_rows_on_a_worker_thread_give_the_same_ik(robot, standing):
@@ -213,12 +213,12 @@ def test_rows_on_a_worker_thread_give_the_same_ik(robot, standing):
     tasks = pickup.pickup_tasks(robot, standing, [0.12, -0.12, 0.05])
     q_threaded = DifferentialIK(robot, threaded, solver="daqp").solve(standing, tasks).q
     q_inline = DifferentialIK(robot, inline, solver="daqp").solve(standing, tasks).q
-    assert threaded._native.threaded and not inline._native.threaded
+    assert threaded._rows.threaded and not inline._rows.threaded
     np.testing.assert_array_equal(q_threaded, q_inline)
-    _FORKED["rows"] = threaded._native
+    _FORKED["rows"] = threaded._rows
     with multiprocessing.get_context("fork").Pool(1) as pool:
         on_thread, (C, d) = pool.apply_async(_rows_in_child, (q_inline[7:],)).get(60)
-    C_ref, d_ref = inline._native.rows(q_inline[7:])
+    C_ref, d_ref = inline._rows(q_inline[7:])
     assert on_thread
     np.testing.assert_array_equal(C, C_ref)
     np.testing.assert_array_equal(d, d_ref)

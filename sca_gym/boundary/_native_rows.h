@@ -39,7 +39,7 @@ typedef struct {
     int type, threaded;
     int64_t K, J, n;
     int64_t *columns;
-    double margin, exp_floor;
+    double margin, exp_floor, min_gamma; /* min_gamma: of the last posture evaluated */
     void *q, *gamma, *grad; /* the job: q, Gamma and gradient in the weights' dtype */
     double *C, *d;
     int status, has_job, registered;
@@ -93,10 +93,12 @@ static void rows_compute(RowsObject *r) {
     else
         r->status = sca_gym_gamma_f64(r->q, PyArray_DATA(r->params), iv, r->gamma, r->grad, 1);
     if (r->status != 1) return;
+    r->min_gamma = INFINITY;
     for (int64_t i = 0; i < K; i++) {
         double g;
         if (r->type == NPY_FLOAT32) g = ((float *)r->gamma)[i];
         else g = ((double *)r->gamma)[i];
+        r->min_gamma = fmin(r->min_gamma, g);
         r->d[i] = log(fmax(g - r->margin + 1.0, r->exp_floor));
         for (int64_t c = 0; c < n; c++) {
             const int64_t j = r->columns[c];
@@ -271,6 +273,7 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
     r->type = type;
     r->margin = margin;
     r->exp_floor = exp_floor;
+    r->min_gamma = NAN;
     r->threaded = threaded;
     atomic_store(&r->state, IDLE);
     return 0;
@@ -405,8 +408,15 @@ static PyMethodDef rows_methods[] = {
      "result when q is the started posture"},
     {NULL, NULL, 0, NULL}};
 
+static PyObject *rows_min_gamma(RowsObject *r, void *closure) {
+    (void)closure;
+    return PyFloat_FromDouble(r->min_gamma);
+}
+
 static PyGetSetDef rows_getset[] = {
     {"threaded", (getter)rows_threaded, NULL, "whether jobs run on the worker thread", NULL},
+    {"min_gamma", (getter)rows_min_gamma, NULL,
+     "the smallest Gamma of the posture the last rows() returned (NaN before any)", NULL},
     {NULL, NULL, NULL, NULL, NULL}};
 
 static PyTypeObject RowsType = {

@@ -9,12 +9,14 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..checks import real_array
+from ..constraints import FLOOR
 from ..learning.model import BoundaryModel, card_geometry, load_model, model_files
 from ..learning.network import Network
 from ..robot import ICub
 from ..submodels import SUBMODELS, submodel
 from .fused import FusedWeights, feature_map
 from .kernels import NumbaKernel, NumpyKernel, TorchKernel
+from .rows import GammaRows
 
 BACKENDS = ("native", "numpy", "torch")  #: "native" is the default; "numba" is its old name
 _ALIASES = {"numba": "native"}
@@ -111,6 +113,7 @@ class Boundary:
         if self._entry is not None:
             self._params, self._ints = self._numba.params, self._numba.ints
         self._single = self._numba or self._numpy
+        self._rows_of: dict[tuple, np.ndarray] = {}
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
 
     @classmethod
@@ -252,6 +255,48 @@ class Boundary:
         """One posture (29,) of dtype ``self.dtype``, no input checks: for inner loops
         (IK, safety filter, planners) whose postures are validated already."""
         return self._single.single(q, grad)
+
+    def gamma_of(self, q, submodels, grad: bool = False, check: bool = True):
+        """Gamma of the chosen submodels only: the ones a planner's joint set moves, say.
+
+        Args:
+            q: (29,) or (N, 29) radians.
+            submodels: submodel numbers, 1 to 10 (paper Table I), in the order wanted.
+            grad: also return dGamma/dq of those submodels.
+            check: validate q (shape, finite). With ``check=False`` q must be one
+                posture (29,) of dtype :attr:`dtype`, validated by the caller (inner
+                loops: OMPL's validity checks), and ~10 us are saved.
+
+        Returns:
+            Gamma (k,) or (N, k); with ``grad``, also (k, 29) or (N, k, 29).
+        """
+        rows = self._submodel_rows(submodels)
+        if check:
+            g, dg = self._eval(q, grad)
+        else:
+            g, dg = self._single.single(q, grad)
+        if grad:
+            return g[..., rows], dg[..., rows, :]
+        return g[..., rows]
+
+    def _submodel_rows(self, submodels) -> np.ndarray:
+        key = tuple(submodels) if not isinstance(submodels, int) else (submodels,)
+        rows = self._rows_of.get(key)
+        if rows is None:
+            if not key or not all(isinstance(k, (int, np.integer)) and 1 <= k <= 10
+                                  for k in key):
+                raise ValueError(f"submodels must be numbers 1 to 10, got {submodels!r}")
+            rows = self._rows_of[key] = np.asarray(key, dtype=np.int64) - 1
+        return rows
+
+    def rows(self, columns=None, margin: float = 0.0, floor: float = FLOOR,
+             threaded: bool = False) -> GammaRows:
+        """The constraint rows of eq. (6) for the steps of ``columns`` (default: all 29
+        joints; -1 for a zero column), kept above ``margin``: a :class:`GammaRows`, which
+        returns ``(C, d)`` at each posture from the fastest kernel there is."""
+        cols = np.arange(self.robot.n_joints) if columns is None else columns
+        return GammaRows(self.packed, self._single.single, self.dtype, self.robot.n_joints,
+                         cols, margin, floor, threaded)
 
     def min_gamma(self, q):
         """The smallest Gamma over the submodels, a float or (N,)."""

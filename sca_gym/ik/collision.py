@@ -16,7 +16,6 @@ Each strategy turns the current posture into :class:`CollisionTerms`: hard rows
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -26,8 +25,7 @@ import numpy as np
 from ..boundary import Boundary, native
 from ..checks import check_number
 from ..collision_pairs import load_pairs
-from ..constraints import FLOOR, collision_rows
-from ..constraints import kernels as constraint_kernels
+from ..constraints import FLOOR
 from ..geometry import load_link_geometry
 from ..labels import NEAR
 
@@ -102,44 +100,27 @@ class LearnedCollision(CollisionStrategy):
         self.margin = check_number("margin", margin)
         self.floor = check_number("floor", floor)
         self.threaded = native.cores() >= 2 if threaded is None else bool(threaded)
-        self._exp_floor = math.exp(floor)
-        self._rows_at = constraint_kernels()["rows_at"]
-        self._columns: np.ndarray | None = None
-        self._nv = -1  # the IK velocity size the columns were made for
-        self._native = None
+        self._rows = None  # Gamma's rows for the IK's velocity columns, made once
+        self._nv = -1  # the IK velocity size they were made for
 
     def _setup(self, ik, joints) -> None:
         # Velocity columns: the base's are zero (-1), then the 29 joints.
-        self._columns = np.concatenate([np.full(ik.nv - len(joints), -1),
-                                        np.arange(len(joints))])
+        columns = np.concatenate([np.full(ik.nv - len(joints), -1), np.arange(len(joints))])
+        self._rows = self.boundary.rows(columns, self.margin, self.floor, self.threaded)
         self._nv = ik.nv
-        packed = self.boundary.packed
-        self._native = None if packed is None else native.rows(
-            *packed, self._columns, self.margin, self._exp_floor, self.threaded)
 
     def prepare(self, ik, joints):
         if self._nv != ik.nv:
             self._setup(ik, joints)
-        if self._native is not None:
-            self._native.start(joints)
+        self._rows.start(joints)  # on the native worker thread, while the tasks linearise
 
     def terms(self, ik, joints):
         if self._nv != ik.nv:
             self._setup(ik, joints)
-        if self._native is not None:  # the rows started by prepare(), or computed now
-            return CollisionTerms(*self._native.rows(joints))
-        packed = self.boundary.packed
-        if packed is not None:  # Gamma, gradient and rows in one compiled call
-            C, d, _, finite = self._rows_at(joints, *packed, self._columns, self.margin,
-                                            self._exp_floor)
-            if not finite:
-                raise ValueError("the IK's joints contain NaN or inf")
-            return CollisionTerms(C, d)
-        # The IK hands over validated joints: skip Boundary's input checks (~10 us).
-        gamma, grad = self.boundary.gamma_and_grad_unchecked(
-            np.asarray(joints, dtype=self.boundary.dtype), True)
-        return CollisionTerms(*collision_rows(gamma, grad, self.floor, self.margin,
-                                              self._columns))
+        try:
+            return CollisionTerms(*self._rows(joints))
+        except ValueError as exc:
+            raise ValueError(f"the IK's joints: {exc}") from None
 
 
 class RepulsionCollision(CollisionStrategy):
