@@ -15,6 +15,13 @@ meshes (the default, the truth of record), or the hands replaced by an envelope 
 their own mesh, as in the paper authors' mesh set, whose hands are 8-vertex boxes:
 its convex hull, or its bounding box in the hand frame. Both envelopes contain the
 hand mesh, so they are conservative: a posture free for them is free for the meshes.
+
+The ``paper`` geometry reproduces the authors' own hands: palm-sized boxes
+(:data:`PAPER_PALM`), fingers and thumb left out, so it is *not* conservative. Their
+box spans x -6.1..0.4, y -0.5..1.9, z 0.1..7.0 cm in their hand frame; our hand frame
+has the fingers along +x (left hand; -x right), the thickness along y and the palm's
+width along z, so the box is placed from 0.4 cm behind the wrist to 6.1 cm along the
+fingers, at their y, and centred on the palm's width (the mesh below the thumb).
 """
 
 from __future__ import annotations
@@ -33,7 +40,13 @@ GEOMETRIES = {
     "hand-hull": "the hands as the convex hull of their mesh (fingers included)",
     "hand-box": "the hands as the bounding box of their mesh in the hand frame (8 vertices, "
                 "as the authors' hands; fingers included, so conservative)",
+    "paper": "the hands as the paper authors' palm-sized boxes (6.5 x 2.4 x 6.9 cm, fingers "
+             "left out: not conservative); use with their 1 mm collided threshold",
 }
+#: the authors' palm box in our hand frames (m): along the fingers from the wrist, across
+#: the palm's thickness (y), and its width (z), centred on the palm below the thumb
+PAPER_PALM = {"along_fingers": (-0.004, 0.061), "y": (-0.005, 0.019), "width": 0.069,
+              "thumb_above_z": 0.06}
 HAND_LINKS = ("l_hand", "r_hand")
 
 
@@ -79,10 +92,26 @@ class LinkGeometry:
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
+def _palm_box(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """Corners of :data:`PAPER_PALM` in a hand's frame (fingers along +x or -x)."""
+    v = mesh.vertices
+    sign = 1.0 if v[:, 0].max() > -v[:, 0].min() else -1.0
+    a, b = PAPER_PALM["along_fingers"]
+    along = sign * v[:, 0]
+    palm = v[(along >= a) & (along <= b) & (v[:, 2] < PAPER_PALM["thumb_above_z"])]
+    zc, half = 0.5 * (palm[:, 2].min() + palm[:, 2].max()), 0.5 * PAPER_PALM["width"]
+    x0, x1 = sorted((sign * a, sign * b))
+    y0, y1 = PAPER_PALM["y"]
+    return np.array([x0, y0, zc - half]), np.array([x1, y1, zc + half])
+
+
 def _envelope(mesh: trimesh.Trimesh, geometry: str) -> trimesh.Trimesh:
     if geometry == "hand-hull":
         return mesh.convex_hull
-    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    if geometry == "paper":
+        lo, hi = _palm_box(mesh)
+    else:
+        lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     box = trimesh.creation.box(extents=hi - lo)
     box.apply_translation(0.5 * (lo + hi))
     return box

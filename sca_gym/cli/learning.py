@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 
+from ..geometry import GEOMETRIES
 from .common import RESULTS, robot_of
 
 
@@ -185,6 +186,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
         print(f"rescored {len(rescore(args.out))} saved variants in {args.out}")
         return 0
+    if args.agreement:
+        return _print_agreement(args)
     if args.submodel is None or args.data is None or args.name is None:
         print("sca-gym study: --submodel, --data and --name are needed to run a variant "
               "(or --table to print the study)", file=sys.stderr)
@@ -196,6 +199,27 @@ def cmd_study(args: argparse.Namespace) -> int:
     tests = ", ".join(f"{k} {m['accuracy']:.4f}" for k, m in r["tests"].items())
     print(f"submodel {args.submodel} {args.name}: train {r['train']['accuracy']:.4f}, "
           f"{tests}; wrote {args.out}")
+    return 0
+
+
+def _print_agreement(args: argparse.Namespace) -> int:
+    from ..io import write_json
+    from ..learning.study import geometry_agreement
+
+    numbers = [args.submodel] if args.submodel else [1, 2, 4]
+    print(f"{args.agreement} geometry, collided below {100 * args.threshold:g} cm, against "
+          f"the exact meshes at 1 cm: meshes' collided called free / free called collided")
+    report = {}
+    for k in numbers:
+        report[k] = geometry_agreement(k, args.agreement, args.threshold, args.out)
+        for kind, r in report[k].items():
+            print(f"  submodel {k} {kind:<9} ({r['postures']} postures, {r['collided']} "
+                  f"collided): {100 * r['collided_called_free']:.1f} % / "
+                  f"{100 * r['free_called_collided']:.1f} %")
+    path = os.path.join(args.out, f"agreement-{args.agreement}-{args.threshold:g}.json")
+    write_json({"geometry": args.agreement, "threshold_m": args.threshold,
+                "truth": "exact meshes, collided below 0.01 m", "submodels": report}, path)
+    print(f"wrote {path}")
     return 0
 
 
@@ -233,9 +257,10 @@ def register(sub) -> None:
     p.add_argument("--budget", type=int, default=50, help="max proposals per record")
     p.add_argument("--chunk-size", type=int, default=2000)
     p.add_argument("--quantize", type=int, help="snap features to 2**bits grid cells")
-    p.add_argument("--geometry", choices=("exact", "hand-hull", "hand-box"), default="exact",
+    p.add_argument("--geometry", choices=tuple(GEOMETRIES), default="exact",
                    help="ground-truth collision geometry: exact meshes, or the hands as "
-                        "their convex hull or bounding box")
+                        "their convex hull or bounding box, or as the paper authors' palm "
+                        "boxes")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
@@ -319,10 +344,14 @@ def register(sub) -> None:
     p.add_argument("--max-minutes", type=float, default=15.0, help="(default: %(default)s)")
     p.add_argument("--max-epochs", type=int, default=400, help="(default: %(default)s)")
     p.add_argument("--out", default="results/study", help="(default: %(default)s)")
-    p.add_argument("--geometry", choices=("exact", "hand-hull", "hand-box"), default="exact",
+    p.add_argument("--geometry", choices=tuple(GEOMETRIES), default="exact",
                    help="ground-truth geometry of the training data (the held-out "
                         "postures are relabelled in it)")
     p.add_argument("--table", action="store_true", help="print the table of OUT and exit")
+    p.add_argument("--agreement", choices=tuple(g for g in GEOMETRIES if g != "exact"),
+                   help="how the labels of this ground-truth geometry (collided below "
+                        "--threshold) depart from the exact meshes' at 1 cm, on the held-out "
+                        "postures of --submodel (default: 1, 2, 4); no training")
     p.add_argument("--rescore", action="store_true",
                    help="judge the saved variant networks of OUT on today's held-out sets")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -109,6 +109,27 @@ def relabelled(test: str, number: int, geometry: str, cache: str,
     return d
 
 
+def geometry_agreement(number: int, geometry: str, threshold: float, cache: str,
+                       truth_threshold: float = 0.01) -> dict:
+    """How a ground-truth geometry's labels (collided below ``threshold`` in
+    ``geometry``) depart from the truth of record (the exact meshes, collided below
+    ``truth_threshold``) on the held-out postures of submodel ``number``: per set, the
+    share of the meshes' collided postures it calls free (``collided_called_free``, the
+    danger) and of their free ones it calls collided (``free_called_collided``)."""
+    from ..dataset import load_dataset
+
+    out = {}
+    for kind, test in held_out_sets(number).items():
+        exact = load_dataset(test).distance < truth_threshold
+        ours = relabelled(test, number, geometry, cache, threshold) < threshold
+        out[kind] = {"postures": int(len(exact)), "collided": int(exact.sum()),
+                     "collided_called_free": float(np.mean(~ours[exact])) if exact.any()
+                     else None,
+                     "free_called_collided": float(np.mean(ours[~exact])) if (~exact).any()
+                     else None}
+    return out
+
+
 def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
     """Train ``variant`` and evaluate it on :func:`held_out_sets`; writes and returns its
     result (an existing result file is returned as it is: the study resumes)."""
