@@ -209,3 +209,30 @@ def test_pair_tables_bound_the_distance_and_keep_labels_exact(robot, tmp_path):
     write_npz(path, **arrays)
     with pytest.raises(ValueError, match="certify-pairs"):
         MeshChecker(robot, tables=path)
+
+
+def test_hand_geometries_envelope_the_hand_or_are_the_authors_palm_box(robot, checker):
+    # hand-hull and hand-box contain the hand mesh, so their distances bound the exact
+    # ones from below; the paper geometry's hands are the authors' 6.5 x 2.4 x 6.9 cm
+    # palm boxes, a tenth of the hand's bounding box, and leave the fingers out.
+    exact = load_link_geometry(robot)
+    boxes = {g: load_link_geometry(robot, g) for g in ("hand-box", "paper")}
+    for hand in ("l_hand", "r_hand"):
+        palm = boxes["paper"][hand].vertices
+        np.testing.assert_allclose(palm.max(0) - palm.min(0), [0.065, 0.024, 0.069],
+                                   atol=1e-9)
+        full = boxes["hand-box"][hand].vertices
+        assert np.prod(np.ptp(palm, 0)) < 0.15 * np.prod(np.ptp(full, 0))
+        assert np.all(palm.min(0) >= exact[hand].vertices.min(0) - 0.005)
+        np.testing.assert_array_equal(boxes["paper"]["chest"].vertices, exact["chest"].vertices)
+    rng = np.random.default_rng(5)
+    sm = submodel(1)
+    q = np.tile(robot.zero(), (40, 1))
+    q[:, sm.features] = rng.uniform(robot.lower[sm.features], robot.upper[sm.features],
+                                    (40, sm.dim))
+    d_exact = checker.query(q, [1])[0][:, 0]
+    for geometry in ("hand-hull", "hand-box"):
+        d = MeshChecker(robot, geometry=geometry).query(q, [1])[0][:, 0]
+        assert np.all(d <= d_exact + 1e-9)
+    d_paper = MeshChecker(robot, geometry="paper").query(q, [1])[0][:, 0]
+    assert np.any(d_paper > d_exact + 0.005)  # somewhere the fingers were the closest part
