@@ -7,8 +7,6 @@ import argparse
 import os
 import sys
 
-import numpy as np
-
 from ..geometry import GEOMETRIES
 from .common import RESULTS, robot_of
 
@@ -97,65 +95,16 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_models(args: argparse.Namespace) -> int:
     from ..boundary import Boundary
-    from ..learning import evaluate_boundary
-    from ..learning.paper import TABLE_VI, paper_row
-    from ..submodels import SUBMODELS
+    from ..learning.tables import gamma_margins_table, models_table
 
     boundary = Boundary.load(args.models, args.margin, robot_of(args))
-    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
-    print(f"{boundary.folder}: metrics on the held-out sets in {testsets}; paper = Table VI "
+    print(f"{boundary.folder}: metrics on the committed held-out sets; paper = Table VI "
           f"test accuracy / TNR")
-    print("| SM | network | params | epochs | train s | balanced acc | TPR | TNR | "
-          "uniform acc | uniform false-free | paper acc / TNR |")
-    print("|" + "---|" * 11)
-    rows = []
-    for sm in SUBMODELS:
-        card = boundary.cards.get(sm.number)
-        if card is not None:
-            m, t = card.get("metrics", {}), card["training"]
-            net, params = "own", str(card["n_parameters"])
-            epochs, secs = str(t["epochs"]), f"{t['seconds']:.0f}"
-        else:  # mirrored through the partner's network
-            m = {kind: evaluate_boundary(boundary, sm.number, os.path.join(
-                testsets, f"sm{sm.number:02d}-{kind}.npz"), boundary.margins[sm.number])
-                for kind in ("balanced", "uniform")}
-            net, params, epochs, secs = f"mirror of {sm.mirror_of}", "-", "-", "-"
-        if boundary.margins[sm.number] != boundary.margin:
-            net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
-        b, u = m.get("balanced", {}), m.get("uniform", {})
-        nan = float("nan")
-        ref = paper_row(TABLE_VI, sm.number)
-        rows.append((b.get("accuracy", nan), b.get("TNR", nan)))
-        print(f"| {sm.number} | {net} | {params} | {epochs} | {secs} | "
-              f"{b.get('accuracy', nan):.4f} | {b.get('TPR', nan):.4f} | "
-              f"{b.get('TNR', nan):.4f} | {u.get('accuracy', nan):.4f} | "
-              f"{u.get('false_free_rate', nan):.4f} | {ref[3]:.3f} / {ref[5]:.3f} |")
-    acc, tnr = np.mean(rows, axis=0)
-    print(f"| mean | | | | | {acc:.4f} | | {tnr:.4f} | | | 0.990 / 0.995 |")
+    print(models_table(boundary))
     if args.gamma_margins:
-        _print_gamma_margins(boundary, testsets, args.gamma_margins)
+        print()
+        print(gamma_margins_table(boundary, args.gamma_margins))
     return 0
-
-
-def _print_gamma_margins(boundary, testsets: str, margins: list[float]) -> None:
-    from ..learning import gamma_margin_rates
-    from ..submodels import SUBMODELS
-
-    print("\nValidity margins on Gamma, uniform held-out sets: collided records passed as "
-          "valid (Gamma > m) / free records rejected (Gamma <= m)")
-    print("| SM | " + " | ".join(f"m = {m:g}" for m in margins) + " |")
-    print("|" + "---|" * (len(margins) + 1))
-    passed, collided = np.zeros(len(margins)), 0
-    for sm in SUBMODELS:
-        r = gamma_margin_rates(boundary, sm.number, os.path.join(
-            testsets, f"sm{sm.number:02d}-uniform.npz"), margins, boundary.margins[sm.number])
-        passed += [x["false_free"] * r["collided"] for x in r["rates"]]
-        collided += r["collided"]
-        print(f"| {sm.number} | " + " | ".join(
-            f"{100 * x['false_free']:.1f} % / {100 * x['rejected_free']:.1f} %"
-            for x in r["rates"]) + " |")
-    print("| all collided | " + " | ".join(f"{100 * v / collided:.1f} %" for v in passed)
-          + " |")
 
 
 def cmd_rebuild(args: argparse.Namespace) -> int:

@@ -30,6 +30,17 @@ def median_eval_seconds(gamma, x: np.ndarray, n: int = 200) -> float:
     return float(np.median(times))
 
 
+def by_bucket(gamma: np.ndarray, distance: np.ndarray, margin: float, near: float) -> dict:
+    """Share called right per distance bucket: ``collided`` (d < margin, called collided:
+    Gamma <= 0), ``near`` (margin <= d < near) and ``free`` (d >= near), both called free;
+    None for an empty bucket."""
+    called_free = gamma > 0
+    masks = {"collided": distance < margin, "near": (distance >= margin) & (distance < near),
+             "free": distance >= near}
+    return {k: (float(np.mean(called_free[m] != (k == "collided"))) if m.any() else None)
+            for k, m in masks.items()}
+
+
 def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = None) -> dict:
     """Metrics (:func:`sca_gym.learning.metrics.confusion`) of ``model`` on a dataset,
     with the dataset's hash and the median evaluation time per posture (numpy, one
@@ -47,7 +58,10 @@ def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = 
                          f"model was trained on")
     check_geometry_match(model.geometry, data.config.geometry, data_path)
     margin = model.margin if margin is None else margin
-    metrics = confusion(data.collided(margin), model.gamma(data.features))
+    gamma = model.gamma(data.features)
+    metrics = confusion(data.collided(margin), gamma)
+    metrics["by_bucket"] = by_bucket(gamma, data.distance, margin,
+                                     float(model.card["thresholds_m"]["near"]))
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,
                     "margin_m": margin, "uniform": data.config.uniform,
                     "geometry": data.config.geometry, "sampling": sampling(data.config),

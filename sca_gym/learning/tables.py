@@ -1,0 +1,79 @@
+"""The shipped models' tables: held-out metrics beside the paper's Table VI, and the
+validity margins on Gamma that the planners choose from."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..submodels import SUBMODELS
+from .evaluate import evaluate_boundary, gamma_margin_rates
+from .paper import TABLE_VI, paper_row
+
+_KINDS = ("balanced", "uniform", "rejection")
+
+
+def _cell(v, digits: int = 4) -> str:
+    return "-" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{v:.{digits}f}"
+
+
+def models_table(boundary) -> str:
+    """Markdown: per submodel its network, the committed held-out sets' accuracy, TPR,
+    TNR, the near bucket called free (1 to 5 cm), the rejection-sampled accuracy and the
+    uniform false-free rate, and the paper's test accuracy / TNR; then the means."""
+    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
+    lines = ["| SM | network | params | balanced acc | TPR | TNR | near called free | "
+             "rejection acc | uniform false-free | paper acc / TNR |", "|" + "---|" * 10]
+    means = []
+    for sm in SUBMODELS:
+        card = boundary.cards.get(sm.number)
+        if card is not None:
+            m = card.get("metrics", {})
+            widths = card["architecture"].get("widths", [])
+            net, params = "-".join(map(str, widths[1:-1])), str(card["n_parameters"])
+        else:  # mirrored through the partner's network
+            m = {kind: evaluate_boundary(boundary, sm.number, path, boundary.margins[sm.number])
+                 for kind in _KINDS if os.path.exists(path := os.path.join(
+                     testsets, f"sm{sm.number:02d}-{kind}.npz"))}
+            net, params = f"mirror of {sm.mirror_of}", "-"
+        if boundary.margins[sm.number] != boundary.margin:
+            net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
+        b, u, r = (m.get(kind, {}) for kind in _KINDS)
+        near = b.get("by_bucket", {}).get("near")
+        ref = paper_row(TABLE_VI, sm.number)
+        means.append([b.get("accuracy", np.nan), b.get("TNR", np.nan),
+                      np.nan if near is None else near, r.get("accuracy", np.nan)])
+        lines.append(f"| {sm.number} | {net} | {params} | {_cell(b.get('accuracy'))} | "
+                     f"{_cell(b.get('TPR'))} | {_cell(b.get('TNR'))} | {_cell(near, 3)} | "
+                     f"{_cell(r.get('accuracy'))} | {_cell(u.get('false_free_rate'))} | "
+                     f"{ref[3]:.3f} / {ref[5]:.3f} |")
+    cols = np.array(means, dtype=float).T
+    acc, tnr, near, rej = (float(c[np.isfinite(c)].mean()) if np.isfinite(c).any()
+                           else None for c in cols)
+    lines.append(f"| mean | | | {_cell(acc)} | | {_cell(tnr)} | {_cell(near, 3)} | "
+                 f"{_cell(rej)} | | "
+                 f"0.990 / 0.995 |")
+    return "\n".join(lines)
+
+
+def gamma_margins_table(boundary, margins: list[float]) -> str:
+    """Markdown: for each validity margin m on Gamma, on the uniform held-out sets, the
+    collided records passed as valid (Gamma > m) and the free ones rejected."""
+    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
+    lines = ["Validity margins on Gamma, uniform held-out sets: collided records passed as "
+             "valid (Gamma > m) / free records rejected (Gamma <= m)", "",
+             "| SM | " + " | ".join(f"m = {m:g}" for m in margins) + " |",
+             "|" + "---|" * (len(margins) + 1)]
+    passed, collided = np.zeros(len(margins)), 0
+    for sm in SUBMODELS:
+        r = gamma_margin_rates(boundary, sm.number, os.path.join(
+            testsets, f"sm{sm.number:02d}-uniform.npz"), margins, boundary.margins[sm.number])
+        passed += [x["false_free"] * r["collided"] for x in r["rates"]]
+        collided += r["collided"]
+        lines.append(f"| {sm.number} | " + " | ".join(
+            f"{100 * x['false_free']:.1f} % / {100 * x['rejected_free']:.1f} %"
+            for x in r["rates"]) + " |")
+    lines.append("| all collided | " + " | ".join(f"{100 * v / collided:.1f} %"
+                                                  for v in passed) + " |")
+    return "\n".join(lines)
