@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sca_gym.cli import main
-from sca_gym.dataset import DatasetConfig, generate_dataset
+from sca_gym.dataset import DatasetConfig, generate_dataset, load_dataset
 from sca_gym.learning import (
     Network,
     TrainConfig,
@@ -117,7 +117,15 @@ def test_cli_train_and_evaluate_record_metrics(data, tmp_path, capsys):
     assert main(["evaluate", "--model-dir", out, "--submodel", "4", "--data", data[1],
                  "--record", "balanced"]) == 0
     card = json.load(open(model_files(out, 4)[1]))
-    assert card["metrics"]["balanced"]["samples"] == 300
+    metrics = card["metrics"]["balanced"]
+    assert metrics["samples"] == 300
+    # the buckets partition the records: their shares called right average to accuracy
+    test = load_dataset(data[1])
+    counts = {"collided": np.sum(test.distance < 0.01),
+              "near": np.sum((test.distance >= 0.01) & (test.distance < 0.05)),
+              "free": np.sum(test.distance >= 0.05)}
+    assert sum(counts[k] * (metrics["by_bucket"][k] or 0) for k in counts) / 300 == (
+        pytest.approx(metrics["accuracy"]))
     assert card["training"]["command"].startswith("sca-gym ")
     assert card["dataset"]["records"] == 900
     assert main(["train", "--submodel", "5", "--data", data[0], "--out", out]) == 2
