@@ -4,7 +4,8 @@ A recipe (``models/<robot>/recipe.json``) says, per submodel, how large its trai
 dataset is; which held-out test sets are drawn and how; and, per model set
 (``nn-1cm``, ``nn-3cm``), the collided threshold, the submodels and each one's hidden
 widths. :func:`rebuild` runs it: it generates every dataset (resuming or growing what is
-on disk), packs the test sets, trains each network whose card does not already record
+on disk; under ``DATA_ROOT/train/smNN``, or ``train-<geometry>`` for another geometry
+than the exact meshes), packs the test sets, trains each network whose card does not already record
 the recipe's configuration on the same data, and records the held-out metrics in the
 cards. Interrupted, the same call goes on where it stopped.
 """
@@ -108,7 +109,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
     for k in filter(keep, recipe.submodels()):
-        folder = os.path.join(data_root, "train", f"sm{k:02d}{suffix}")
+        folder = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
         generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
                          workers=workers, progress=progress, log=log)
         for kind, options in recipe.tests.items():
@@ -120,7 +121,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                     raise ValueError(f"{packed} was drawn with other options than the "
                                      f"recipe's ({'; '.join(diff)}); move it away")
                 continue
-            src = os.path.join(data_root, "test", f"sm{k:02d}{suffix}-{kind}")
+            src = os.path.join(data_root, "test" + suffix, f"sm{k:02d}-{kind}")
             generate_dataset(config, src, workers=workers, progress=progress, log=log)
             pack_dataset(load_dataset(src), packed)
     cards: dict = {}
@@ -128,7 +129,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
         target = os.path.join(out, name)
         margin = float(spec["margin"])
         for k in filter(keep, spec["submodels"]):
-            data = os.path.join(data_root, "train", f"sm{k:02d}{suffix}")
+            data = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=max_minutes)
