@@ -297,7 +297,7 @@ def register(sub) -> None:
                    help="ground-truth geometry of the training data (the held-out "
                         "postures are relabelled in it)")
     p.add_argument("--table", action="store_true", help="print the table of OUT and exit")
-    p.add_argument("--agreement", choices=tuple(g for g in GEOMETRIES if g != "exact"),
+    p.add_argument("--agreement", choices=tuple(GEOMETRIES),
                    help="how the labels of this ground-truth geometry (collided below "
                         "--threshold) depart from the exact meshes' at 1 cm, on the held-out "
                         "postures of --submodel (default: 1, 2, 4); no training")

@@ -120,8 +120,11 @@ def geometry_agreement(number: int, geometry: str, threshold: float, cache: str,
 
     out = {}
     for kind, test in held_out_sets(number).items():
-        exact = load_dataset(test).distance < truth_threshold
-        ours = relabelled(test, number, geometry, cache, threshold) < threshold
+        distance = load_dataset(test).distance  # exact meshes, exact below 5 cm
+        exact = distance < truth_threshold
+        if geometry != "exact":
+            distance = relabelled(test, number, geometry, cache, threshold)
+        ours = distance < threshold
         out[kind] = {"postures": int(len(exact)), "collided": int(exact.sum()),
                      "collided_called_free": float(np.mean(~ours[exact])) if exact.any()
                      else None,
