@@ -354,3 +354,31 @@ def test_gamma_rows_are_eq6_on_every_kernel_and_gamma_of_picks_submodels(robot):
         boundary.gamma_of(q, [0])
     with pytest.raises(ValueError, match="joint indices"):
         boundary.rows([29])
+
+
+def test_networks_of_other_widths_fuse_with_zero_padding_exactly(robot):
+    # The arm submodels ship wider networks than the others: the fused kernel pads the
+    # narrower ones with zero units, which changes neither Gamma nor its gradient.
+    from sca_gym.learning.model import load_model
+
+    base = Boundary.load(robot=robot, backend="numpy")
+    rng = np.random.default_rng(0)
+    dim = submodel(3).dim
+    widths = (dim, 96, 48, 24, 2)
+    wide = Network([rng.normal(0, 0.3, (widths[i + 1], widths[i])) for i in range(4)],
+                   [rng.normal(0, 0.1, widths[i + 1]) for i in range(4)])
+    nets = {sm.number: load_model(base.folder, sm.number, robot).network for sm in SUBMODELS}
+    nets[3] = wide
+    q = np.array([posture(p, robot) for p in ("home", "zero")])
+    for backend in ("numpy", "native"):
+        mixed = Boundary(nets, robot, backend=backend)
+        assert mixed.weights.w2.shape[1:] == (48, 96)
+        g, dg = mixed.gamma_and_grad(q)
+        g0, dg0 = base.gamma_and_grad(q)
+        others = [k for k in range(10) if k != 2]
+        np.testing.assert_allclose(g[:, others], g0[:, others], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(dg[:, others], dg0[:, others], rtol=1e-12, atol=1e-12)
+        sm = submodel(3)
+        x = (q[:, sm.features] - robot.lower[sm.features]) / (robot.upper - robot.lower)[
+            sm.features]
+        np.testing.assert_allclose(g[:, 2], wide.gamma(x), rtol=1e-10, atol=1e-10)

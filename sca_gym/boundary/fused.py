@@ -12,6 +12,11 @@ so the stacked first layer ``(K, H1, 29)`` takes radians directly, and the gradi
 mirroring with nothing left to do; joints a submodel does not use get exact zeros.
 Layers 2-3 are stacked per submodel, ``(K, H2, H1)`` and ``(K, H3, H2)``, and the output
 layer is reduced to ``Gamma = (w_free - w_collided) . h3 + (b_free - b_collided)``.
+
+Networks of other hidden widths stack at the widest ones: a narrower network gets
+padding units with zero weights in and out and zero bias. Each is tanh(0) = 0 and feeds
+nothing, so Gamma and its gradient are those of the network itself, exactly; the kernel
+pays for the widest network in every submodel.
 """
 
 from __future__ import annotations
@@ -21,6 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..learning.network import COLLIDED_OUTPUT, FREE_OUTPUT, Network
+
+
+def _pad(a: np.ndarray, rows: int, cols: int | None = None) -> np.ndarray:
+    """``a`` with zero rows (and, given ``cols``, zero columns) appended up to that size."""
+    widths = [(0, rows - a.shape[0])] + ([(0, cols - a.shape[1])] if cols is not None
+                                         else [(0, 0)] * (a.ndim - 1))
+    return np.pad(a, widths)
 
 
 def feature_map(features: np.ndarray, lower: np.ndarray, upper: np.ndarray, n_joints: int,
@@ -57,20 +69,22 @@ class FusedWeights:
 
     @classmethod
     def build(cls, entries: list[tuple[Network, np.ndarray, np.ndarray]]) -> FusedWeights:
-        """From ``(network, A, c)`` per submodel, in output order."""
-        shapes = {tuple(w.shape[0] for w in net.weights) for net, _, _ in entries}
-        if len(shapes) != 1 or len(entries[0][0].weights) != 4:
-            raise ValueError(f"fusing needs networks with three hidden layers of equal widths "
-                             f"across submodels; got output widths {sorted(shapes)}")
+        """From ``(network, A, c)`` per submodel, in output order; narrower networks are
+        padded to the widest hidden widths (see the module docstring)."""
+        if any(len(net.weights) != 4 for net, _, _ in entries):
+            depths = sorted({len(net.weights) - 1 for net, _, _ in entries})
+            raise ValueError(f"fusing needs networks with three hidden layers; got {depths}")
+        h1, h2, h3 = (max(net.weights[i].shape[0] for net, _, _ in entries) for i in range(3))
         stack = {k: [] for k in ("w1", "b1", "w2", "b2", "w3", "b3", "w", "b")}
         for net, a, c in entries:
             (w1, w2, w3, w4), (b1, b2, b3, b4) = net.weights, net.biases
-            stack["w1"].append(w1 @ a)
-            stack["b1"].append(w1 @ c + b1)
-            stack["w2"].append(w2)
-            stack["b2"].append(b2)
-            stack["w3"].append(w3)
-            stack["b3"].append(b3)
+            stack["w1"].append(_pad(w1 @ a, h1))
+            stack["b1"].append(_pad(w1 @ c + b1, h1))
+            stack["w2"].append(_pad(w2, h2, h1))
+            stack["b2"].append(_pad(b2, h2))
+            stack["w3"].append(_pad(w3, h3, h2))
+            stack["b3"].append(_pad(b3, h3))
+            w4 = _pad(w4, w4.shape[0], h3)
             stack["w"].append(w4[FREE_OUTPUT] - w4[COLLIDED_OUTPUT])
             stack["b"].append(b4[FREE_OUTPUT] - b4[COLLIDED_OUTPUT])
         return cls(**{k: np.ascontiguousarray(np.array(v, dtype=np.float64))
