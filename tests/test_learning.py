@@ -247,8 +247,8 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     # second run trains nothing.
     recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100, "size_of": {"9": 400}},
               "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
-              "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "hidden": [8, 4],
-                                  "max_epochs": 3}}}
+              "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "mirrored": [10],
+                                  "hidden": [8, 4], "max_epochs": 3}}}
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
     out, data = tmp_path / "models", tmp_path / "data"
@@ -264,6 +264,9 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     assert card["metrics"]["balanced"]["sampling"] == "perturbation"
     assert "--size 400" in card["recipe"]["dataset_command"]
     assert (out / "testsets" / "sm09-balanced.npz").exists()
+    assert (out / "testsets" / "sm10-balanced.npz").exists()  # judged through 9's network
+    assert json.loads((out / "nn-1cm" / "set.json").read_text()) == {"margin_m": 0.01,
+                                                                      "mirrored": [10]}
     trained = card["training"]["seconds"]
     assert main(argv) == 0
     assert json.loads(card_path.read_text())["training"]["seconds"] == trained

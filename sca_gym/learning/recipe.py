@@ -54,7 +54,13 @@ class Recipe:
         return tuple(spec.get("hidden_of", {}).get(str(number), spec.get("hidden", HIDDEN)))
 
     def submodels(self) -> list[int]:
+        """Submodels with a network of their own in some set."""
         return sorted({k for spec in self.sets.values() for k in spec["submodels"]})
+
+    def tested(self) -> list[int]:
+        """Submodels with held-out sets: the trained ones and the mirrored ones."""
+        return sorted({k for spec in self.sets.values()
+                       for k in (*spec["submodels"], *spec.get("mirrored", []))})
 
 
 def _dataset_args(options: dict) -> list[str]:
@@ -95,6 +101,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     """Run the recipe: datasets under ``data_root``, model sets and packed test sets
     under ``out`` (``only``: for these submodels alone). Returns ``{set name:
     {submodel: card}}``."""
+    from ..boundary.boundary import SET_FILE
     from ..dataset import generate_dataset, load_dataset, pack_dataset
     from ..io import write_json
     from ..robot import ICub
@@ -108,10 +115,11 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     tests_dir = os.path.join(out, "testsets")
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
-    for k in filter(keep, recipe.submodels()):
-        folder = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
-        generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
-                         workers=workers, progress=progress, log=log)
+    for k in filter(keep, recipe.tested()):
+        if k in recipe.submodels():
+            folder = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
+            generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
+                             workers=workers, progress=progress, log=log)
         for kind, options in recipe.tests.items():
             packed = os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz")
             config = _config(k, options, recipe.geometry)
@@ -128,6 +136,9 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     for name, spec in recipe.sets.items():
         target = os.path.join(out, name)
         margin = float(spec["margin"])
+        described = {k: spec[k] for k in ("mirrored", "fallback", "why") if k in spec}
+        if described:  # what Boundary.load reads besides the networks
+            write_json({"margin_m": margin, **described}, os.path.join(target, SET_FILE))
         for k in filter(keep, spec["submodels"]):
             data = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
