@@ -138,6 +138,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
         margin = float(spec["margin"])
         described = {k: spec[k] for k in ("mirrored", "fallback", "why") if k in spec}
         if described:  # what Boundary.load reads besides the networks
+            os.makedirs(target, exist_ok=True)
             write_json({"margin_m": margin, **described}, os.path.join(target, SET_FILE))
         for k in filter(keep, spec["submodels"]):
             data = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
