@@ -31,6 +31,7 @@ class Recipe:
     tests: dict  #: kind -> dataset options of a held-out set
     sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
     geometry: str = "exact"
+    torch_threads: int | None = None  #: CPU threads torch trains with (None: torch's)
 
     @classmethod
     def read(cls, path: str) -> Recipe:
@@ -42,7 +43,8 @@ class Recipe:
         missing = {"train", "tests", "sets"} - set(raw)
         if missing:
             raise ValueError(f"{path}: the recipe lacks {sorted(missing)}")
-        return cls(raw["train"], raw["tests"], raw["sets"], raw.get("geometry", "exact"))
+        return cls(raw["train"], raw["tests"], raw["sets"], raw.get("geometry", "exact"),
+                   raw.get("torch_threads"))
 
     def train_options(self, number: int) -> dict:
         opts = {k: v for k, v in self.train.items() if k != "size_of"}
@@ -110,6 +112,10 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     from .train import TrainConfig, train_model
 
     recipe = Recipe.read(recipe_path)
+    if recipe.torch_threads:  # training is deterministic per seed and thread count
+        import torch
+
+        torch.set_num_threads(recipe.torch_threads)
     robot = ICub()
     suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
     tests_dir = os.path.join(out, "testsets")
