@@ -357,28 +357,24 @@ def test_gamma_rows_are_eq6_on_every_kernel_and_gamma_of_picks_submodels(robot):
 
 
 def test_networks_of_other_widths_fuse_with_zero_padding_exactly(robot):
-    # The arm submodels ship wider networks than the others: the fused kernel pads the
-    # narrower ones with zero units, which changes neither Gamma nor its gradient.
+    # The arm submodels ship wider networks (96-48-24) than the others (50-30-10): the
+    # fused kernel pads the narrower ones with zero units, which changes neither Gamma
+    # nor its gradient: each submodel's column is its own network's, eq. (5) included.
     from sca_gym.learning.model import load_model
 
-    base = Boundary.load(robot=robot, backend="numpy")
-    rng = np.random.default_rng(0)
-    dim = submodel(3).dim
-    widths = (dim, 96, 48, 24, 2)
-    wide = Network([rng.normal(0, 0.3, (widths[i + 1], widths[i])) for i in range(4)],
-                   [rng.normal(0, 0.1, widths[i + 1]) for i in range(4)])
-    nets = {sm.number: load_model(base.folder, sm.number, robot).network for sm in SUBMODELS}
-    nets[3] = wide
-    q = np.array([posture(p, robot) for p in ("home", "zero")])
+    q = np.array([posture(p, robot) for p in ("home", "zero", "hands_crossed")])
     for backend in ("numpy", "native"):
-        mixed = Boundary(nets, robot, backend=backend)
-        assert mixed.weights.w2.shape[1:] == (48, 96)
-        g, dg = mixed.gamma_and_grad(q)
-        g0, dg0 = base.gamma_and_grad(q)
-        others = [k for k in range(10) if k != 2]
-        np.testing.assert_allclose(g[:, others], g0[:, others], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(dg[:, others], dg0[:, others], rtol=1e-12, atol=1e-12)
-        sm = submodel(3)
-        x = (q[:, sm.features] - robot.lower[sm.features]) / (robot.upper - robot.lower)[
-            sm.features]
-        np.testing.assert_allclose(g[:, 2], wide.gamma(x), rtol=1e-10, atol=1e-10)
+        boundary = Boundary.load(robot=robot, backend=backend)
+        widths = {card["architecture"]["widths"][1] for card in boundary.cards.values()}
+        assert widths == {50, 96} and boundary.weights.w2.shape[1:] == (48, 96)
+        g, dg = boundary.gamma_and_grad(q)
+        for sm in SUBMODELS:
+            if boundary.sources[sm.number] != sm.number:
+                continue  # mirrored: see test_mirrored_submodels_use_the_partners_network
+            net = load_model(boundary.folder, sm.number, robot).network
+            span = (robot.upper - robot.lower)[sm.features]
+            x = (q[:, sm.features] - robot.lower[sm.features]) / span
+            g_own, dx = net.gamma_and_grad(x)
+            np.testing.assert_allclose(g[:, sm.number - 1], g_own, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(dg[:, sm.number - 1][:, sm.features], dx / span,
+                                       rtol=1e-9, atol=1e-9)

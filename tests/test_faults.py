@@ -213,7 +213,9 @@ def test_nan_weights_are_refused_and_never_reach_the_filter_or_the_ik(robot, tmp
     model = load_model(models_folder(), 4, robot)
     w = [x.copy() for x in model.network.weights]
     w[0][0, 0] = np.nan
-    networks = {k: load_model(models_folder(), k, robot).network for k in range(1, 11)}
+    boundary = Boundary.load(robot=robot)
+    networks = {k: load_model(models_folder(), k, robot).network
+                for k in set(boundary.sources.values())}
     networks[4] = Network(w, model.network.biases)
     with pytest.raises(ValueError, match="hold NaN or inf"):
         Boundary(networks, robot)
@@ -222,21 +224,23 @@ def test_nan_weights_are_refused_and_never_reach_the_filter_or_the_ik(robot, tmp
 # -- 4. weights prove their integrity ----------------------------------------------------
 def test_a_weights_file_copied_over_another_is_refused(robot, tmp_path):
     folder = _model_copy(tmp_path)
-    shutil.copy(os.path.join(folder, "sm03.npz"), os.path.join(folder, "sm05.npz"))
-    with pytest.raises(ValueError, match="sm05.npz is not the weights its card"):
+    shutil.copy(os.path.join(folder, "sm04.npz"), os.path.join(folder, "sm07.npz"))
+    with pytest.raises(ValueError, match="sm07.npz is not the weights its card"):
         Boundary.load(folder, robot=robot)
 
 
 def test_a_missing_model_is_an_error_unless_the_set_declares_the_mirror(robot, tmp_path):
     folder = _model_copy(tmp_path)
-    os.remove(os.path.join(folder, "sm05.npz"))
-    with pytest.raises(ValueError, match="no model for submodel 5"):
+    os.remove(os.path.join(folder, "sm07.npz"))
+    with pytest.raises(ValueError, match="no model for submodel 7"):
         Boundary.load(folder, robot=robot)
-    os.remove(os.path.join(folder, "sm05.json"))
+    os.remove(os.path.join(folder, "sm07.json"))
+    with open(os.path.join(folder, "set.json")) as fh:
+        info = json.load(fh)
     with open(os.path.join(folder, "set.json"), "w") as fh:
-        json.dump({"mirrored": [5]}, fh)
+        json.dump({**info, "mirrored": [*info["mirrored"], 7]}, fh)
     b = Boundary.load(folder, robot=robot)
-    assert b.sources[5] == 3
+    assert b.sources[7] == 4 and b.sources[5] == 3
 
 
 # -- 5. threads ----------------------------------------------------------------------------

@@ -110,6 +110,7 @@ def evaluate_boundary(boundary, number: int, data_path: str,
     mirrored submodel is scored through its partner's network."""
     gamma, collided, data, margin = _boundary_gamma(boundary, number, data_path, margin)
     metrics = confusion(collided, gamma)
+    metrics["by_bucket"] = by_bucket(gamma, data.distance, margin, data.config.near)
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,
                     "margin_m": margin, "network_of": boundary.sources[number]})
     return metrics

@@ -49,8 +49,8 @@ def models_table(boundary) -> str:
                      f"{_cell(r.get('accuracy'))} | {_cell(u.get('false_free_rate'))} | "
                      f"{ref[3]:.3f} / {ref[5]:.3f} |")
     cols = np.array(means, dtype=float).T
-    acc, tnr, near, rej = (float(c[np.isfinite(c)].mean()) if np.isfinite(c).any()
-                           else None for c in cols)
+    # a mean over all ten submodels, or none
+    acc, tnr, near, rej = (float(c.mean()) if np.isfinite(c).all() else None for c in cols)
     lines.append(f"| mean | | | {_cell(acc)} | | {_cell(tnr)} | {_cell(near, 3)} | "
                  f"{_cell(rej)} | | "
                  f"0.990 / 0.995 |")
