@@ -1,5 +1,6 @@
 """Gymnasium reaching envs in PyBullet and the learned SafetyFilter."""
 
+import os
 import warnings
 from pathlib import Path
 
@@ -77,10 +78,17 @@ def _towards(env, goal):
 
 def test_filter_keeps_the_robot_out_of_the_collision_it_is_driven_into(boundary):
     """Driven straight at the hands-crossed collision. The arm-arm network (SM1) is the
-    least accurate one at 1 cm, so the filter keeps Gamma >= 3 here (see README)."""
+    least accurate one at 1 cm, so the filter keeps Gamma >= m, the smallest margin at
+    which no collided posture of SM1's uniform held-out set passes as free."""
+    from sca_gym.boundary.boundary import models_folder
+    from sca_gym.learning import gamma_margin_rates
+
+    uniform = os.path.join(os.path.dirname(models_folder()), "testsets", "sm01-uniform.npz")
+    rates = gamma_margin_rates(boundary, 1, uniform, [1.0, 2.0, 3.0, 5.0, 8.0])["rates"]
+    margin = next(r["gamma_margin"] for r in rates if r["false_free"] == 0)
     goal = posture("hands_crossed", boundary.robot)
     plain = gym.make("sca_gym/ICubReach-v0")
-    safe = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary, margin=3.0)
+    safe = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary, margin=margin)
     for env in (plain, safe):
         env.reset(seed=0)
     plain_cost = safe_cost = 0.0
@@ -91,7 +99,7 @@ def test_filter_keeps_the_robot_out_of_the_collision_it_is_driven_into(boundary)
         assert info["filter"]["status"] == "ok"
     assert plain_cost > 10 and safe_cost == 0
     assert info["filter"]["modified"] and info["filter"]["change"] > 0
-    assert boundary.min_gamma(safe.unwrapped.posture()) > 2.5
+    assert boundary.min_gamma(safe.unwrapped.posture()) > margin - 0.5
 
 
 def test_filter_stops_the_robot_when_its_qp_is_infeasible(boundary):
