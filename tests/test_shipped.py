@@ -84,3 +84,17 @@ def test_gamma_margins_trade_false_free_for_rejected_free(robot, capsys):
     assert passed[0] == pytest.approx(card["false_free_rate"], abs=1e-9)
     assert main(["models", "--gamma-margins", "0", "2"]) == 0
     assert "| all collided |" in capsys.readouterr().out
+
+
+def test_model_agreement_is_the_cards_false_free_rate_for_an_exact_model(robot):
+    # The cross-geometry measure, on a model of the exact meshes, is its own metrics:
+    # the meshes' collided postures it calls free are 1 - TNR of its card.
+    from sca_gym.learning.model import load_model
+    from sca_gym.learning.study import model_agreement
+
+    model = load_model(models_folder("icub_v2_5", "1cm"), 2, robot)
+    agreement = model_agreement(model)
+    for kind in ("balanced", "uniform", "rejection"):
+        card = model.card["metrics"][kind]
+        assert agreement[kind]["collided_called_free"] == pytest.approx(1 - card["TNR"])
+        assert agreement[kind]["free_called_collided"] == pytest.approx(1 - card["TPR"])

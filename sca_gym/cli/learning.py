@@ -156,17 +156,31 @@ def _print_agreement(args: argparse.Namespace) -> int:
     from ..learning.study import geometry_agreement
 
     numbers = [args.submodel] if args.submodel else [1, 2, 4]
-    print(f"{args.agreement} geometry, collided below {100 * args.threshold:g} cm, against "
-          f"the exact meshes at 1 cm: meshes' collided called free / free called collided")
+    what = (f"the models of {args.model_dir}" if args.model_dir else
+            f"{args.agreement} geometry, collided below {100 * args.threshold:g} cm,")
+    print(f"{what} against the exact meshes at 1 cm: meshes' collided called free / free "
+          f"called collided")
     report = {}
     for k in numbers:
-        report[k] = geometry_agreement(k, args.agreement, args.threshold, args.out)
+        if args.model_dir:
+            from ..learning.model import load_model
+            from ..learning.study import model_agreement
+
+            model = load_model(args.model_dir, k, robot_of(args))
+            if model.geometry != args.agreement:
+                raise ValueError(f"{args.model_dir}: submodel {k} learned the "
+                                 f"{model.geometry!r} geometry, not {args.agreement!r}")
+            report[k] = model_agreement(model)
+        else:
+            report[k] = geometry_agreement(k, args.agreement, args.threshold, args.out)
         for kind, r in report[k].items():
             print(f"  submodel {k} {kind:<9} ({r['postures']} postures, {r['collided']} "
                   f"collided): {100 * r['collided_called_free']:.1f} % / "
                   f"{100 * r['free_called_collided']:.1f} %")
-    path = os.path.join(args.out, f"agreement-{args.agreement}-{args.threshold:g}.json")
-    write_json({"geometry": args.agreement, "threshold_m": args.threshold,
+    name = f"agreement-{args.agreement}-" + ("models" if args.model_dir else f"{args.threshold:g}")
+    path = os.path.join(args.out, name + ".json")
+    write_json({"geometry": args.agreement, "models": args.model_dir,
+                "threshold_m": None if args.model_dir else args.threshold,
                 "truth": "exact meshes, collided below 0.01 m", "submodels": report}, path)
     print(f"wrote {path}")
     return 0
@@ -300,7 +314,9 @@ def register(sub) -> None:
     p.add_argument("--agreement", choices=tuple(GEOMETRIES),
                    help="how the labels of this ground-truth geometry (collided below "
                         "--threshold) depart from the exact meshes' at 1 cm, on the held-out "
-                        "postures of --submodel (default: 1, 2, 4); no training")
+                        "postures of --submodel (default: 1, 2, 4); no training. With "
+                        "--model-dir: how that folder's models of this geometry do")
+    p.add_argument("--model-dir", help="with --agreement: a model folder of that geometry")
     p.add_argument("--rescore", action="store_true",
                    help="judge the saved variant networks of OUT on today's held-out sets")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -71,15 +71,17 @@ def bucket_metrics(gamma: np.ndarray, distance: np.ndarray, threshold: float,
 
 
 def held_out_sets(number: int, root: str | None = None) -> dict[str, str]:
-    """The held-out sets of submodel ``number`` that exist: the committed balanced and
-    uniform sets, and a rejection-sampled set ``data/test/smNN-rejection`` when made."""
+    """The held-out sets of submodel ``number`` that exist: the committed balanced,
+    uniform and rejection-sampled sets (the last, where not committed, from
+    ``data/test/smNN-rejection`` when made)."""
     from importlib import resources
 
     shipped = str(resources.files("sca_gym.models") / "icub_v2_5" / "testsets")
     sets = {kind: os.path.join(shipped, f"sm{number:02d}-{kind}.npz")
-            for kind in ("balanced", "uniform")}
+            for kind in ("balanced", "uniform", "rejection")}
     rejection = os.path.join(root or "data/test", f"sm{number:02d}-rejection")
-    if os.path.exists(os.path.join(rejection, "manifest.json")):
+    if not os.path.exists(sets["rejection"]) and os.path.exists(
+            os.path.join(rejection, "manifest.json")):
         sets["rejection"] = rejection
     return {k: v for k, v in sets.items() if os.path.exists(v)}
 
@@ -129,6 +131,25 @@ def geometry_agreement(number: int, geometry: str, threshold: float, cache: str,
                      "collided_called_free": float(np.mean(~ours[exact])) if exact.any()
                      else None,
                      "free_called_collided": float(np.mean(ours[~exact])) if (~exact).any()
+                     else None}
+    return out
+
+
+def model_agreement(model, truth_threshold: float = 0.01) -> dict:
+    """How a model's calls (collided where Gamma <= 0) depart from the exact meshes'
+    labels (collided below ``truth_threshold``) on its submodel's held-out postures,
+    whatever ground truth it learned: the question for a model of another geometry,
+    which :func:`~sca_gym.learning.evaluate.evaluate_model` refuses to score."""
+    from ..dataset import load_dataset
+
+    out = {}
+    for kind, test in held_out_sets(model.submodel).items():
+        data = load_dataset(test)
+        exact, called = data.distance < truth_threshold, model.gamma(data.features) <= 0
+        out[kind] = {"postures": int(len(exact)), "collided": int(exact.sum()),
+                     "collided_called_free": float(np.mean(~called[exact])) if exact.any()
+                     else None,
+                     "free_called_collided": float(np.mean(called[~exact])) if (~exact).any()
                      else None}
     return out
 
