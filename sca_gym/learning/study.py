@@ -126,13 +126,16 @@ def geometry_agreement(number: int, geometry: str, threshold: float, cache: str,
         exact = distance < truth_threshold
         if geometry != "exact":
             distance = relabelled(test, number, geometry, cache, threshold)
-        ours = distance < threshold
-        out[kind] = {"postures": int(len(exact)), "collided": int(exact.sum()),
-                     "collided_called_free": float(np.mean(~ours[exact])) if exact.any()
-                     else None,
-                     "free_called_collided": float(np.mean(ours[~exact])) if (~exact).any()
-                     else None}
+        out[kind] = _departure(exact, distance < threshold)
     return out
+
+
+def _departure(exact: np.ndarray, called: np.ndarray) -> dict:
+    """Where collided calls ``called`` depart from the meshes' collided ``exact``."""
+    return {"postures": int(len(exact)), "collided": int(exact.sum()),
+            "collided_called_free": float(np.mean(~called[exact])) if exact.any() else None,
+            "free_called_collided": float(np.mean(called[~exact])) if (~exact).any()
+            else None}
 
 
 def model_agreement(model, truth_threshold: float = 0.01) -> dict:
@@ -145,12 +148,7 @@ def model_agreement(model, truth_threshold: float = 0.01) -> dict:
     out = {}
     for kind, test in held_out_sets(model.submodel).items():
         data = load_dataset(test)
-        exact, called = data.distance < truth_threshold, model.gamma(data.features) <= 0
-        out[kind] = {"postures": int(len(exact)), "collided": int(exact.sum()),
-                     "collided_called_free": float(np.mean(~called[exact])) if exact.any()
-                     else None,
-                     "free_called_collided": float(np.mean(called[~exact])) if (~exact).any()
-                     else None}
+        out[kind] = _departure(data.distance < truth_threshold, model.gamma(data.features) <= 0)
     return out
 
 
