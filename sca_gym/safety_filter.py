@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from .boundary import Boundary
-from .checks import check_action, check_number
+from .checks import check_action
 from .qp import QPSolver, make_solver
 
 
@@ -62,11 +62,10 @@ class SafetyFilter(gym.ActionWrapper):
                                 f"posture it filters); {type(base).__name__} has none")
         self.boundary = boundary or Boundary.load(backend="native", dtype=np.float32)
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
-        self.margin = check_number("margin", margin)
         self.skip_inactive = skip_inactive
         robot = self.boundary.robot
         self._joints = _active_joints(base.active_joints, robot.n_joints)
-        self._rows = self.boundary.rows(self._joints, self.margin)  # eq. 6, active joints
+        self.margin = margin  # builds the rows of eq. 6 on the active joints
         self._lower, self._upper = robot.lower[self._joints], robot.upper[self._joints]
         n = len(self._joints)
         self._H = 2.0 * np.eye(n)
@@ -74,6 +73,15 @@ class SafetyFilter(gym.ActionWrapper):
         self.last_info: dict = {}
         if hasattr(base, "compute_reward"):  # goal-conditioned envs: HER reads it here
             self.compute_reward = base.compute_reward
+
+    @property
+    def margin(self) -> float:
+        """Gamma is kept >= margin; setting it rebuilds the constraint rows."""
+        return self._rows.margin
+
+    @margin.setter
+    def margin(self, value: float) -> None:
+        self._rows = self.boundary.rows(self._joints, value)  # checks the value
 
     def action(self, action):
         shape = self.action_space.shape

@@ -263,3 +263,17 @@ def test_the_training_example_logs_evaluations_and_saves_the_model(tmp_path):
     header = (tmp_path / "progress.csv").read_text().splitlines()[0]
     assert "eval/success_rate" in header and "eval/cost_steps" in header
     assert report["n_envs"] == 2
+
+
+def test_the_filters_margin_is_the_one_its_rows_keep(boundary):
+    # margin is the rows' own: set after construction, the next step keeps the new one
+    env = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary)
+    env.reset(seed=0)
+    q = env.unwrapped.posture()
+    d0 = env._rows(q)[1]
+    env.margin = 2.0
+    assert env.margin == 2.0
+    np.testing.assert_allclose(env._rows(q)[1], np.log(np.maximum(np.exp(d0) - 2.0,
+                                                                  np.exp(-1.0))), atol=1e-9)
+    with pytest.raises(ValueError, match="margin"):
+        env.margin = float("nan")

@@ -251,11 +251,6 @@ class Boundary:
         """``(Gamma, dGamma/dq)``: (10,), (10, 29) or (N, 10), (N, 10, 29); radians."""
         return self._eval(q, True)
 
-    def gamma_and_grad_unchecked(self, q: np.ndarray, grad: bool = True):
-        """One posture (29,) of dtype ``self.dtype``, no input checks: for inner loops
-        (IK, safety filter, planners) whose postures are validated already."""
-        return self._single.single(q, grad)
-
     def gamma_of(self, q, submodels, grad: bool = False, check: bool = True):
         """Gamma of the chosen submodels only: the ones a planner's joint set moves, say.
 

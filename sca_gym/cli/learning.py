@@ -153,7 +153,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def _print_agreement(args: argparse.Namespace) -> int:
     from ..io import write_json
-    from ..learning.study import geometry_agreement
+    from ..learning.model import load_model
+    from ..learning.study import geometry_agreement, model_agreement
 
     numbers = [args.submodel] if args.submodel else [1, 2, 4]
     what = (f"the models of {args.model_dir}" if args.model_dir else
@@ -163,9 +164,6 @@ def _print_agreement(args: argparse.Namespace) -> int:
     report = {}
     for k in numbers:
         if args.model_dir:
-            from ..learning.model import load_model
-            from ..learning.study import model_agreement
-
             model = load_model(args.model_dir, k, robot_of(args))
             if model.geometry != args.agreement:
                 raise ValueError(f"{args.model_dir}: submodel {k} learned the "

@@ -30,15 +30,19 @@ def median_eval_seconds(gamma, x: np.ndarray, n: int = 200) -> float:
     return float(np.median(times))
 
 
+def bucket_masks(distance: np.ndarray, margin: float, near: float) -> dict[str, np.ndarray]:
+    """The distance buckets: ``collided`` (d < margin), ``near`` (margin <= d < near) and
+    ``free`` (d >= near)."""
+    return {"collided": distance < margin, "near": (distance >= margin) & (distance < near),
+            "free": distance >= near}
+
+
 def by_bucket(gamma: np.ndarray, distance: np.ndarray, margin: float, near: float) -> dict:
-    """Share called right per distance bucket: ``collided`` (d < margin, called collided:
-    Gamma <= 0), ``near`` (margin <= d < near) and ``free`` (d >= near), both called free;
-    None for an empty bucket."""
+    """Share called right per :func:`bucket_masks` bucket (collided: Gamma <= 0; near and
+    free: Gamma > 0); None for an empty bucket."""
     called_free = gamma > 0
-    masks = {"collided": distance < margin, "near": (distance >= margin) & (distance < near),
-             "free": distance >= near}
     return {k: (float(np.mean(called_free[m] != (k == "collided"))) if m.any() else None)
-            for k, m in masks.items()}
+            for k, m in bucket_masks(distance, margin, near).items()}
 
 
 def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = None) -> dict:

@@ -108,7 +108,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     from ..io import write_json
     from ..robot import ICub
     from .evaluate import evaluate_model
-    from .model import model_files
+    from .model import load_model, model_files
     from .train import TrainConfig, train_model
 
     recipe = Recipe.read(recipe_path)
@@ -121,11 +121,13 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     tests_dir = os.path.join(out, "testsets")
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
+    train_sets: dict[int, tuple[str, str]] = {}  # submodel: (folder, content hash)
     for k in filter(keep, recipe.tested()):
         if k in recipe.submodels():
             folder = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
             generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
                              workers=workers, progress=progress, log=log)
+            train_sets[k] = folder, load_dataset(folder).content_hash
         for kind, options in recipe.tests.items():
             packed = os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz")
             config = _config(k, options, recipe.geometry)
@@ -147,20 +149,18 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             os.makedirs(target, exist_ok=True)
             write_json({"margin_m": margin, **described}, os.path.join(target, SET_FILE))
         for k in filter(keep, spec["submodels"]):
-            data = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
+            data, data_hash = train_sets[k]
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=max_minutes)
             card_path = model_files(target, k)[1]
-            if not _up_to_date(card_path, config.to_dict(), load_dataset(data).content_hash):
+            if not _up_to_date(card_path, config.to_dict(), data_hash):
                 command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", data,
                                       "--margin", str(margin), "--hidden",
                                       *map(str, config.hidden), "--out", target])
                 log(f"{name}: training submodel {k} ({'-'.join(map(str, config.hidden))})")
                 train_model(data, target, margin=margin, config=config, command=command,
                             progress=progress, submodel=k)
-            from .model import load_model
-
             model = load_model(target, k, robot)
             truths = {"": margin, **{f"_truth_{t * 100:g}cm": t
                                      for t in spec.get("also_judged_at", [])}}

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..io import write_json, write_npz
 from ..labels import NEAR
+from .evaluate import bucket_masks
 from .train import TrainConfig, train_network
 
 
@@ -57,14 +58,11 @@ def bucket_metrics(gamma: np.ndarray, distance: np.ndarray, threshold: float,
                    near: float = NEAR) -> dict:
     """Accuracy, TPR, TNR and per-bucket accuracy of ``gamma`` against distances."""
     collided = distance < threshold
-    called_collided = gamma <= 0
-    right = called_collided == collided
-    buckets = {"collided": collided, "near": ~collided & (distance < near),
-               "free": distance >= near}
+    right = (gamma <= 0) == collided
     out = {"samples": int(len(gamma)), "accuracy": float(right.mean()),
            "TPR": float(right[~collided].mean()) if (~collided).any() else float("nan"),
            "TNR": float(right[collided].mean()) if collided.any() else float("nan")}
-    for name, mask in buckets.items():
+    for name, mask in bucket_masks(distance, threshold, near).items():
         out[f"{name}_n"] = int(mask.sum())
         out[f"{name}_accuracy"] = float(right[mask].mean()) if mask.any() else float("nan")
     return out
