@@ -1,0 +1,68 @@
+"""Learning curves over seeds and the safe-RL parity verdict (``sca-gym plot curves``)."""
+
+import json
+import runpy
+from pathlib import Path
+
+import pytest
+
+from sca_gym.plots.curves import parity, plot_curves, read_runs, summarize
+
+TRAIN = Path(__file__).parents[1] / "examples" / "train.py"
+
+
+def _write_run(root: Path, series: str, seed: int, points: list[tuple]) -> None:
+    run = root / series / f"seed{seed}"
+    run.mkdir(parents=True)
+    curve = [{"timesteps": t, "episodes": 10, "success_rate": s,
+              "collision_steps_per_episode": c, "return": -10.0 * (1 - s)}
+             for t, s, c in points]
+    (run / "curve.json").write_text(json.dumps(curve))
+    (run / "eval.json").write_text(json.dumps({"eval": curve[-1]}))
+
+
+def test_seeds_are_summarized_per_step_and_parity_is_judged_on_the_final_evaluation(
+        tmp_path):
+    _write_run(tmp_path, "Reach", 0, [(100, 0.2, 8.0), (200, 0.6, 6.0)])
+    _write_run(tmp_path, "Reach", 1, [(100, 0.4, 10.0), (200, 0.8, 10.0)])
+    _write_run(tmp_path, "ReachSafe", 0, [(100, 0.2, 0.0), (200, 0.66, 0.1)])
+    _write_run(tmp_path, "ReachSafe", 1, [(100, 0.2, 0.0), (200, 0.66, 0.1)])
+    summary = {k: summarize(v) for k, v in read_runs(str(tmp_path)).items()}
+    reach = summary["Reach"]
+    assert reach["timesteps"] == [100, 200]
+    assert reach["success_rate"][1]["mean"] == pytest.approx(0.7)
+    assert (reach["success_rate"][1]["min"], reach["success_rate"][1]["max"]) == (0.6, 0.8)
+    assert reach["final"]["collision_steps_per_episode"]["per_seed"] == [6.0, 10.0]
+    verdict = parity(summary, "Reach", "ReachSafe")
+    # success 0.66 against 0.70: within 0.05; collisions 8.0 / 0.1 = 80x fewer
+    assert verdict["success_gap"] == pytest.approx(-0.04)
+    assert verdict["success_ok"] and verdict["collision_ok"]
+    assert verdict["collision_ratio"] == pytest.approx(80.0)
+    strict = parity(summary, "Reach", "ReachSafe", tolerance=0.03, factor=100)
+    assert not strict["success_ok"] and not strict["collision_ok"]
+
+
+def test_an_unfinished_series_is_named(tmp_path):
+    _write_run(tmp_path, "Reach", 0, [(100, 0.2, 8.0)])
+    _write_run(tmp_path, "ReachSafe", 0, [(100, 0.2, 0.0)])
+    (tmp_path / "ReachSafe" / "seed0" / "eval.json").unlink()
+    summary = {k: summarize(v) for k, v in read_runs(str(tmp_path)).items()}
+    with pytest.raises(ValueError, match="ReachSafe"):
+        parity(summary, "Reach", "ReachSafe")
+    with pytest.raises(FileNotFoundError, match="SERIES/seedK"):
+        read_runs(str(tmp_path / "nothing"))
+
+
+def test_curves_of_real_training_runs_plot_and_compare(tmp_path):
+    train = runpy.run_path(str(TRAIN))["main"]
+    for env in ("ICubReach-v0", "ICubReachSafe-v0"):
+        train(["--algo", "sac", "--env", f"sca_gym/{env}", "--timesteps", "200",
+               "--eval-freq", "100", "--eval-episodes", "1", "--seed", "0",
+               "--out", str(tmp_path / "runs" / env / "seed0"), "--no-progress"])
+    png, out = tmp_path / "curves.png", tmp_path / "curves.json"
+    result = plot_curves(str(tmp_path / "runs"), str(png), str(out),
+                         compare=("ICubReach-v0", "ICubReachSafe-v0"))
+    assert png.stat().st_size > 10_000
+    assert json.loads(out.read_text())["parity"] == result["parity"]
+    assert result["series"]["ICubReachSafe-v0"]["timesteps"][:2] == [100, 200]
+    assert result["parity"]["seeds"] == [1, 1]
