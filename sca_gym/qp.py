@@ -56,6 +56,11 @@ def implied_by_bounds(C: np.ndarray, d: np.ndarray, lower: np.ndarray,
 
 
 _KERNELS: dict | None = None
+# Compiled helpers that compiled functions call are module globals, not closure cells:
+# numba keys its disk cache on a closure's contents, and a dispatcher pickles with a
+# per-process id, so a closure over one was compiled anew in every process (6.5 s at
+# the first DAQP solve of a safety filter or an IK).
+_nonfinite_row = _implied = _first_set = _daqp_arrays = None
 
 
 def _kernels() -> dict:
@@ -64,7 +69,7 @@ def _kernels() -> dict:
     ~30 us of an IK iteration), and ``first_set`` and ``check``, the lazy rows'
     bookkeeping of :class:`DAQPSolver` (``first_round``: the first set and its arrays in
     one call, each call of a compiled function costing ~1-2 us)."""
-    global _KERNELS
+    global _KERNELS, _nonfinite_row, _implied, _first_set, _daqp_arrays
     if _KERNELS is None:
         import numba
 
@@ -135,7 +140,7 @@ def _kernels() -> dict:
             and those the last solution ``last_x`` violates (the IK's next iteration
             tends to push the same way: 20 % of its iterations needed a second round
             without these, 9 % with them)."""
-            candidate = ~implied(C, d, lower, upper)
+            candidate = ~_implied(C, d, lower, upper)
             use = np.zeros(len(d), dtype=np.bool_)
             if len(working) == len(d):
                 use = candidate & working
@@ -172,12 +177,14 @@ def _kernels() -> dict:
                         bounds):  # pragma: no cover - compiled
             """The first non-finite row of C, d (-1: none), then ``first_set`` and the
             first round's ``daqp_arrays``, in one call."""
-            bad = nonfinite_row(C, d)
-            candidate, use = first_set(C, d, lower, upper, working, last_x)
-            A, bu, bl, sense = daqp_arrays(A_eq, b_eq, C, d, lower, upper, use, bounds,
-                                           working)
+            bad = _nonfinite_row(C, d)
+            candidate, use = _first_set(C, d, lower, upper, working, last_x)
+            A, bu, bl, sense = _daqp_arrays(A_eq, b_eq, C, d, lower, upper, use, bounds,
+                                            working)
             return bad, candidate, use, A, bu, bl, sense
 
+        _nonfinite_row, _implied, _first_set, _daqp_arrays = (nonfinite_row, implied,
+                                                              first_set, daqp_arrays)
         _KERNELS = {"implied": implied, "daqp_arrays": daqp_arrays,
                     "first_round": first_round, "check": check, "bound_sense": bound_sense}
     return _KERNELS

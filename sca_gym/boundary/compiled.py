@@ -89,7 +89,13 @@ def kernels() -> dict:
     return _KERNELS
 
 
+# compiled helpers called from compiled functions: module globals, not closure cells,
+# so that numba's disk cache holds across processes (see sca_gym.qp)
+_tanh = _axpy_rows = _dot_rows = _unpack = None
+
+
 def _compile() -> dict:  # pragma: no cover - compiled code
+    global _tanh, _axpy_rows, _dot_rows, _unpack
     try:
         import numba
     except ImportError as exc:
@@ -164,11 +170,13 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         used = ints[6 + k:6 + k + k * w].reshape((k, w))
         return w1t, b1, w2t, b2, w3t, b3, wo, bo, n_used, used
 
+    _tanh, _axpy_rows, _dot_rows, _unpack = tanh, axpy_rows, dot_rows, unpack
+
     @jit
     def single(q, p, ints, grad):
         """Gamma (K,), dGamma/dq (K, J) (or (0, J) without ``grad``) and whether q
         was finite (nothing is evaluated otherwise)."""
-        w1t, b1, w2t, b2, w3t, b3, wo, bo, n_used, used = unpack(p, ints)
+        w1t, b1, w2t, b2, w3t, b3, wo, bo, n_used, used = _unpack(p, ints)
         k_n, width, n1, n2, n3, n_j = ints[0], ints[1], ints[2], ints[3], ints[4], ints[5]
         gamma = np.empty(k_n, dtype=p.dtype)
         out = np.zeros((k_n if grad else 0, n_j), dtype=p.dtype)
@@ -189,33 +197,33 @@ def _compile() -> dict:  # pragma: no cover - compiled code
                 x[t] = q[used[k, t]]
             for i in range(n1):  # a loop: numba's slice copy costs ~0.1 us a call
                 h1[i] = b1[k, i]
-            axpy_rows(h1, x, w1t, k, width, n1)
+            _axpy_rows(h1, x, w1t, k, width, n1)
             for i in range(n1):
-                h1[i] = tanh(h1[i])
+                h1[i] = _tanh(h1[i])
             for i in range(n2):
                 h2[i] = b2[k, i]
-            axpy_rows(h2, h1, w2t, k, n1, n2)
+            _axpy_rows(h2, h1, w2t, k, n1, n2)
             for i in range(n2):
-                h2[i] = tanh(h2[i])
+                h2[i] = _tanh(h2[i])
             for i in range(n3):
                 h3[i] = b3[k, i]
-            axpy_rows(h3, h2, w3t, k, n2, n3)
+            _axpy_rows(h3, h2, w3t, k, n2, n3)
             acc = bo[k]
             for i in range(n3):
-                h3[i] = tanh(h3[i])
+                h3[i] = _tanh(h3[i])
                 acc += wo[k, i] * h3[i]
             gamma[k] = acc
             if not grad:
                 continue
             for i in range(n3):
                 g3[i] = wo[k, i] * (one - h3[i] * h3[i])
-            dot_rows(g2, g3, w3t, k, n2, n3)
+            _dot_rows(g2, g3, w3t, k, n2, n3)
             for i in range(n2):
                 g2[i] *= one - h2[i] * h2[i]
-            dot_rows(g1, g2, w2t, k, n1, n2)
+            _dot_rows(g1, g2, w2t, k, n1, n2)
             for i in range(n1):
                 g1[i] *= one - h1[i] * h1[i]
-            dot_rows(x, g1, w1t, k, width, n1)
+            _dot_rows(x, g1, w1t, k, width, n1)
             for t in range(n_used[k]):
                 out[k, used[k, t]] = x[t]
         return gamma, out, True

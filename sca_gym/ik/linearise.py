@@ -36,7 +36,13 @@ def kernels() -> dict:
     return _KERNELS
 
 
+# compiled helpers called from compiled functions: module globals, not closure cells,
+# so that numba's disk cache holds across processes (see sca_gym.qp)
+_log3 = _frame_jacobians = _normal_equations = None
+
+
 def _compile() -> dict:  # pragma: no cover - compiled code
+    global _log3, _frame_jacobians, _normal_equations
     import numba
 
     @numba.njit(cache=True, nogil=True)
@@ -98,7 +104,7 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         orientation); and the task rows J (3T, n): the entries ``flat`` of ``stack``,
         which :func:`frame_jacobians` fills first. One call instead of a pinocchio
         getFrameJacobian (a fresh array) and a copy per frame, and an np.take."""
-        frame_jacobians(joint_J, support, placements, jcom, stack)
+        _frame_jacobians(joint_J, support, placements, jcom, stack)
         sf, Jf = stack.reshape(-1), J.reshape(-1)
         for i in range(len(flat)):
             Jf[i] = sf[flat[i]]
@@ -114,7 +120,7 @@ def _compile() -> dict:  # pragma: no cover - compiled code
                     for j in range(3):
                         for m in range(3):
                             M[i, j] += target_R[k, i, m] * R[j, m]
-                w = log3(M)
+                w = _log3(M)
                 for i in range(3):
                     e[3 * k + i] = w[i]
             else:
@@ -149,7 +155,7 @@ def _compile() -> dict:  # pragma: no cover - compiled code
         ``soft``, the equalities ``A = J[hard], b = e[hard]``, and the step's box on the
         joints (the last columns), written into ``lower`` and ``upper``: the distance
         to the joint limits, clipped to +/- ``max_step``."""
-        H, g = normal_equations(J, e, soft, w, damping)
+        H, g = _normal_equations(J, e, soft, w, damping)
         n = J.shape[1]
         A = np.empty((len(hard), n))
         b = np.empty(len(hard))
@@ -163,5 +169,6 @@ def _compile() -> dict:  # pragma: no cover - compiled code
             upper[off + i] = min(upper_j[i] - joints[i], max_step)
         return H, g, A, b
 
+    _log3, _frame_jacobians, _normal_equations = log3, frame_jacobians, normal_equations
     return {"log3": log3, "task_errors": task_errors, "frame_jacobians": frame_jacobians,
             "qp_terms": qp_terms}
