@@ -1,8 +1,8 @@
 """``sca-gym bench env``: what the safety filter does to a random policy, and its cost.
 
 For each reaching env, ``episodes`` episodes of a uniform random policy run twice with
-the same seeds (env and actions): unfiltered, and behind :class:`SafetyFilter`. Per
-run: self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
+the same seeds (env and actions): unfiltered, and behind :class:`SafetyFilter`, the two
+alternating episode by episode after an untimed warm-up episode of each. Per run: self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
 episodes with any collision, filter fallbacks, env steps per second. The filter's own
 time per step is measured for every QP back end on the same postures and actions
 (``timing_episodes`` episodes each). Outputs: table, JSON, PNG.
@@ -25,39 +25,60 @@ from .timing import emit
 ENVS = ("sca_gym/ICubReach-v0", "sca_gym/ICubReachBimanual-v0")
 
 
-def _episodes(env, episodes: int, seed: int, filt: SafetyFilter | None, progress: bool,
-              desc: str) -> dict:
-    steps_with_cost, any_cost, fallbacks, modified, steps = [], [], 0, 0, 0
-    filter_s = []
+def _episode(env, seed: int, filt: SafetyFilter | None) -> dict:
+    """One episode of the seeded random policy; its time, cost and filter record."""
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    cost, steps, fallbacks, modified, filter_s, done = 0, 0, 0, 0, [], False
     start = time.perf_counter()
-    for ep in tqdm(range(episodes), desc=desc, unit="episode", disable=not progress,
-                   leave=False):
-        env.reset(seed=seed + ep)
-        rng = np.random.default_rng(seed + ep)
-        cost, done = 0, False
-        while not done:
-            action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
-            if filt is not None:
-                t = time.perf_counter()
-                action = filt.action(action)
-                filter_s.append(time.perf_counter() - t)
-                fallbacks += filt.last_info["status"] != "ok"
-                modified += filt.last_info["modified"]
-            _, _, terminated, truncated, info = env.step(action)
-            cost += info["cost"] > 0
-            steps += 1
-            done = terminated or truncated
-        steps_with_cost.append(cost)
-        any_cost.append(cost > 0)
-    seconds = time.perf_counter() - start
-    out = {"episodes": episodes, "steps": steps,
-           "collision_steps_per_episode": float(np.mean(steps_with_cost)),
-           "episodes_with_collision": float(np.mean(any_cost)),
-           "steps_per_s": steps / seconds}
-    if filt is not None:
-        out.update(fallbacks=int(fallbacks), modified_share=modified / steps,
-                   filter_median_ms=float(np.median(filter_s) * 1e3))
+    while not done:
+        action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
+        if filt is not None:
+            t = time.perf_counter()
+            action = filt.action(action)
+            filter_s.append(time.perf_counter() - t)
+            fallbacks += filt.last_info["status"] != "ok"
+            modified += filt.last_info["modified"]
+        _, _, terminated, truncated, info = env.step(action)
+        cost += info["cost"] > 0
+        steps += 1
+        done = terminated or truncated
+    return {"seconds": time.perf_counter() - start, "cost": cost, "steps": steps,
+            "fallbacks": fallbacks, "modified": modified, "filter_s": filter_s}
+
+
+def _summary(runs: list[dict], filtered: bool) -> dict:
+    steps = sum(r["steps"] for r in runs)
+    out = {"episodes": len(runs), "steps": steps,
+           "collision_steps_per_episode": float(np.mean([r["cost"] for r in runs])),
+           "episodes_with_collision": float(np.mean([r["cost"] > 0 for r in runs])),
+           "steps_per_s": steps / sum(r["seconds"] for r in runs)}
+    if filtered:
+        filter_s = np.concatenate([r["filter_s"] for r in runs])
+        out.update(fallbacks=int(sum(r["fallbacks"] for r in runs)),
+                   modified_share=sum(r["modified"] for r in runs) / steps,
+                   filter_median_ms=float(np.median(filter_s) * 1e3),
+                   filter_mean_ms=float(np.mean(filter_s) * 1e3))
     return out
+
+
+def _episodes(env, episodes: int, seed: int, filt: SafetyFilter | None) -> dict:
+    return _summary([_episode(env, seed + ep, filt) for ep in range(episodes)],
+                    filt is not None)
+
+
+def _paired(env, episodes: int, seed: int, filt: SafetyFilter, progress: bool) -> dict:
+    """The same seeded episodes unfiltered and filtered, alternating, so that a drift
+    of the machine's speed falls on both runs alike; one untimed episode of each first
+    (PyBullet's caches, the compiled kernels' loading)."""
+    _episode(env, seed + episodes, None), _episode(env, seed + episodes, filt)
+    runs: dict[str, list] = {"unfiltered": [], "filtered": []}
+    for ep in tqdm(range(episodes), desc="episodes", unit="episode", disable=not progress,
+                   leave=False):
+        runs["unfiltered"].append(_episode(env, seed + ep, None))
+        runs["filtered"].append(_episode(env, seed + ep, filt))
+    return {"unfiltered": _summary(runs["unfiltered"], False),
+            "filtered": _summary(runs["filtered"], True)}
 
 
 def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
@@ -73,15 +94,16 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
     for env_id in ENVS:
         env = gym.make(env_id).unwrapped  # TimeLimit re-added below, same for both runs
         env = gym.wrappers.TimeLimit(env, gym.spec(env_id).max_episode_steps)
-        row = {"unfiltered": _episodes(env, episodes, seed, None, progress, "unfiltered")}
         filt = SafetyFilter(env, boundary, solver="daqp", margin=margin)
-        row["filtered"] = _episodes(env, episodes, seed, filt, progress, "filtered")
+        row = _paired(env, episodes, seed, filt, progress)
+        row["steps_per_s_ratio"] = (row["filtered"]["steps_per_s"]
+                                    / row["unfiltered"]["steps_per_s"])
         row["filter_ms"] = {"default": row["filtered"]["filter_median_ms"]}
         for name in SOLVERS:  # every step through the QP, to compare the back ends
             other = SafetyFilter(env, boundary, solver=name, margin=margin,
                                  skip_inactive=False)
-            row["filter_ms"][f"{name} QP"] = _episodes(env, timing_episodes, seed, other,
-                                                       False, name)["filter_median_ms"]
+            row["filter_ms"][f"{name} QP"] = _episodes(env, timing_episodes, seed,
+                                                       other)["filter_median_ms"]
         u, f = row["unfiltered"], row["filtered"]
         # None when the filtered run had no collision step at all (ratio unbounded)
         row["collision_step_ratio"] = (u["collision_steps_per_episode"]
@@ -108,6 +130,9 @@ def print_table(report: dict) -> None:
         fewer = (f"{ratio:.1f}x fewer collision steps" if ratio is not None
                  else "no collision step with the filter")
         print(f"{'':<32}filter per step (median): {ms}; {fewer}")
+        print(f"{'':<32}steps/s filtered / unfiltered: "
+              f"{100 * row['steps_per_s_ratio']:.1f} % (episodes alternating); the "
+              f"filter's mean step {row['filtered']['filter_mean_ms']:.3f} ms")
 
 
 def _plot(report: dict, path: str) -> None:
