@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from sca_gym.plots.curves import parity, plot_curves, read_runs, summarize
+from sca_gym.plots.curves import parity, read_runs, summarize
 
-TRAIN = Path(__file__).parents[1] / "examples" / "train.py"
+PARITY = Path(__file__).parents[1] / "examples" / "rl_parity.py"
 
 
 def _write_run(root: Path, series: str, seed: int, points: list[tuple]) -> None:
@@ -53,16 +53,21 @@ def test_an_unfinished_series_is_named(tmp_path):
         read_runs(str(tmp_path / "nothing"))
 
 
-def test_curves_of_real_training_runs_plot_and_compare(tmp_path):
-    train = runpy.run_path(str(TRAIN))["main"]
-    for env in ("ICubReach-v0", "ICubReachSafe-v0"):
-        train(["--algo", "sac", "--env", f"sca_gym/{env}", "--timesteps", "200",
-               "--eval-freq", "100", "--eval-episodes", "1", "--seed", "0",
-               "--out", str(tmp_path / "runs" / env / "seed0"), "--no-progress"])
-    png, out = tmp_path / "curves.png", tmp_path / "curves.json"
-    result = plot_curves(str(tmp_path / "runs"), str(png), str(out),
-                         compare=("ICubReach-v0", "ICubReachSafe-v0"))
-    assert png.stat().st_size > 10_000
-    assert json.loads(out.read_text())["parity"] == result["parity"]
+def test_the_parity_study_trains_both_envs_resumes_and_plots(tmp_path, capsys):
+    study = runpy.run_path(str(PARITY))["main"]
+    root = tmp_path / "runs"
+    args = ["--algo", "sac", "--timesteps", "200", "--eval-freq", "100",
+            "--eval-episodes", "1", "--seeds", "0", "--jobs", "2", "--root", str(root)]
+    assert study(args) == 0
+    result = json.loads((root / "curves.json").read_text())
+    assert (root / "curves.png").stat().st_size > 10_000
     assert result["series"]["ICubReachSafe-v0"]["timesteps"][:2] == [100, 200]
     assert result["parity"]["seeds"] == [1, 1]
+    assert "parity: success" in capsys.readouterr().out
+    # a finished study trains nothing again; a run without eval.json is run again
+    model = root / "ICubReach-v0" / "seed0" / "model.zip"
+    stamp = model.stat().st_mtime_ns
+    (root / "ICubReachSafe-v0" / "seed0" / "eval.json").unlink()
+    assert study(args) == 0
+    assert model.stat().st_mtime_ns == stamp
+    assert (root / "ICubReachSafe-v0" / "seed0" / "eval.json").exists()

@@ -1,0 +1,75 @@
+"""Safe-RL parity: train on the unfiltered and the filtered env over seeds, then plot.
+
+    python examples/rl_parity.py --algo ppo --timesteps 200000 --seeds 0 1 2 \\
+        --jobs 2 --root results/rl/ppo
+
+Runs ``examples/train.py`` for every (env, seed) whose ``ROOT/ENV/seedK/eval.json`` is
+missing (finished runs are kept, so an interrupted study resumes; a run cut short
+starts again), ``--jobs`` at a time, one torch thread each. Then draws the learning
+curves (success and collision steps per episode against steps, mean and min-max over
+seeds) to ``ROOT/curves.png``, writes them with the parity verdict to
+``ROOT/curves.json`` (``sca-gym plot curves ROOT --compare ...``) and prints it: the
+filtered env's final success is to be at least the unfiltered one's minus 0.05, with
+50x fewer collision steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+from sca_gym.cli import main as sca_gym
+
+TRAIN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "train.py")
+
+
+def train_command(env: str, seed: int, args: argparse.Namespace) -> list[str]:
+    return [sys.executable, TRAIN, "--algo", args.algo, "--env", f"sca_gym/{env}",
+            "--timesteps", str(args.timesteps), "--seed", str(seed),
+            "--eval-freq", str(args.eval_freq), "--eval-episodes", str(args.eval_episodes),
+            "--out", os.path.join(args.root, env, f"seed{seed}"), "--no-progress"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    parser.add_argument("--envs", nargs=2, default=("ICubReach-v0", "ICubReachSafe-v0"),
+                        metavar=("UNFILTERED", "FILTERED"), help="env ids without sca_gym/")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--timesteps", type=int, default=200_000)
+    parser.add_argument("--eval-freq", type=int, default=25_000)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--jobs", type=int, default=1, help="runs at a time")
+    parser.add_argument("--root", default="results/rl/ppo", help="output folder")
+    args = parser.parse_args(argv)
+    # alternate the envs, so that a study cut short holds both at the same seeds
+    todo = [(env, seed) for seed in args.seeds for env in args.envs
+            if not os.path.exists(os.path.join(args.root, env, f"seed{seed}", "eval.json"))]
+    environ = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+    def run(job: tuple[str, int]) -> int:
+        env, seed = job
+        os.makedirs(os.path.join(args.root, env, f"seed{seed}"), exist_ok=True)
+        log = os.path.join(args.root, env, f"seed{seed}", "train.log")
+        print(f"training {env} seed {seed} (log: {log})", flush=True)
+        with open(log, "w") as fh:
+            return subprocess.run(train_command(env, seed, args), stdout=fh,
+                                  stderr=subprocess.STDOUT, env=environ).returncode
+
+    with ThreadPoolExecutor(max(args.jobs, 1)) as pool:
+        codes = list(pool.map(run, todo))
+    failed = [job for job, code in zip(todo, codes, strict=True) if code != 0]
+    if failed:
+        print(f"failed runs (see their train.log): {failed}", file=sys.stderr)
+        return 1
+    return sca_gym(["plot", "curves", args.root, "--compare", *args.envs,
+                    "--out", os.path.join(args.root, "curves.png"),
+                    "--json", os.path.join(args.root, "curves.json")])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
