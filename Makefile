@@ -29,10 +29,12 @@ test: $(STAMP)
 # The shipped models from scratch (hours on 2 cores; every step resumes where it
 # stopped): models/icub_v2_5/recipe.json says what is made (dataset sizes, test sets,
 # networks per submodel and set); `sca-gym rebuild` runs it and records the metrics.
+# recipe-paper.json makes the authors' protocol set (nn-paper, testsets-paper).
 MODELS := models/icub_v2_5
 
 models: $(STAMP)
 	$(VENV)/bin/sca-gym rebuild --recipe $(MODELS)/recipe.json --out $(MODELS) --quiet
+	$(VENV)/bin/sca-gym rebuild --recipe $(MODELS)/recipe-paper.json --out $(MODELS) --quiet
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -118,7 +118,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
         torch.set_num_threads(recipe.torch_threads)
     robot = ICub()
     suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
-    tests_dir = os.path.join(out, "testsets")
+    tests_dir = os.path.join(out, "testsets" + suffix)  # one folder per geometry
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
     train_sets: dict[int, tuple[str, str]] = {}  # submodel: (folder, content hash)

@@ -18,11 +18,19 @@ def _cell(v, digits: int = 4) -> str:
     return "-" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{v:.{digits}f}"
 
 
+def testsets_folder(boundary) -> str:
+    """The held-out sets beside a model set: ``testsets`` for the exact meshes,
+    ``testsets-<geometry>`` for another ground-truth geometry (as ``sca-gym rebuild``
+    writes them)."""
+    suffix = "" if boundary.geometry == "exact" else f"-{boundary.geometry}"
+    return os.path.join(os.path.dirname(boundary.folder), "testsets" + suffix)
+
+
 def models_table(boundary) -> str:
     """Markdown: per submodel its network, the committed held-out sets' accuracy, TPR,
     TNR, the near bucket called free (1 to 5 cm), the rejection-sampled accuracy and the
     uniform false-free rate, and the paper's test accuracy / TNR; then the means."""
-    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
+    testsets = testsets_folder(boundary)
     lines = ["| SM | network | params | balanced acc | TPR | TNR | near called free | "
              "rejection acc | uniform false-free | paper acc / TNR |", "|" + "---|" * 10]
     means = []
@@ -60,7 +68,7 @@ def models_table(boundary) -> str:
 def gamma_margins_table(boundary, margins: list[float]) -> str:
     """Markdown: for each validity margin m on Gamma, on the uniform held-out sets, the
     collided records passed as valid (Gamma > m) and the free ones rejected."""
-    testsets = os.path.join(os.path.dirname(boundary.folder), "testsets")
+    testsets = testsets_folder(boundary)
     lines = ["Validity margins on Gamma, uniform held-out sets: collided records passed as "
              "valid (Gamma > m) / free records rejected (Gamma <= m)", "",
              "| SM | " + " | ".join(f"m = {m:g}" for m in margins) + " |",
