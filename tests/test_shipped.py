@@ -98,3 +98,19 @@ def test_model_agreement_is_the_cards_false_free_rate_for_an_exact_model(robot):
         card = model.card["metrics"][kind]
         assert agreement[kind]["collided_called_free"] == pytest.approx(1 - card["TNR"])
         assert agreement[kind]["free_called_collided"] == pytest.approx(1 - card["TPR"])
+
+
+def test_a_model_sets_agreement_serves_its_mirrored_submodels(robot):
+    # Through the set (float32 fused kernel) submodel 2 is called as its own network
+    # calls it, and mirrored submodel 6 (through 2's mirror network) is scored too.
+    from sca_gym.learning.study import boundary_agreement, model_agreement
+
+    boundary = Boundary.load(robot=robot)
+    own = model_agreement(load_model(models_folder("icub_v2_5", "1cm"), 2, robot))
+    via_set = boundary_agreement(boundary, 2)
+    for kind, r in own.items():
+        assert via_set[kind]["collided_called_free"] == pytest.approx(
+            r["collided_called_free"], abs=1e-3)
+    mirrored = boundary_agreement(boundary, 6)
+    assert set(mirrored) >= {"balanced", "uniform"}
+    assert 0 <= mirrored["uniform"]["collided_called_free"] < 0.2

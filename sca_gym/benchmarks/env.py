@@ -2,7 +2,8 @@
 
 For each reaching env, ``episodes`` episodes of a uniform random policy run twice with
 the same seeds (env and actions): unfiltered, and behind :class:`SafetyFilter`, the two
-alternating episode by episode after an untimed warm-up episode of each. Per run: self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
+alternating episode by episode after an untimed warm-up episode of each. Per run:
+self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
 episodes with any collision, filter fallbacks, env steps per second. The filter's own
 time per step is measured for every QP back end on the same postures and actions
 (``timing_episodes`` episodes each). Outputs: table, JSON, PNG.

@@ -152,23 +152,26 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def _print_agreement(args: argparse.Namespace) -> int:
+    from ..boundary import Boundary
     from ..io import write_json
-    from ..learning.model import load_model
-    from ..learning.study import geometry_agreement, model_agreement
+    from ..learning.study import boundary_agreement, geometry_agreement
 
-    numbers = [args.submodel] if args.submodel else [1, 2, 4]
+    numbers = ([args.submodel] if args.submodel else
+               list(range(1, 11)) if args.model_dir else [1, 2, 4])
+    boundary = None
+    if args.model_dir:  # the set as Boundary.load serves it: mirrored submodels too
+        boundary = Boundary.load(args.model_dir, robot=robot_of(args))
+        if boundary.geometry != args.agreement:
+            raise ValueError(f"{args.model_dir} learned the {boundary.geometry!r} "
+                             f"geometry, not {args.agreement!r}")
     what = (f"the models of {args.model_dir}" if args.model_dir else
             f"{args.agreement} geometry, collided below {100 * args.threshold:g} cm,")
     print(f"{what} against the exact meshes at 1 cm: meshes' collided called free / free "
           f"called collided")
     report = {}
     for k in numbers:
-        if args.model_dir:
-            model = load_model(args.model_dir, k, robot_of(args))
-            if model.geometry != args.agreement:
-                raise ValueError(f"{args.model_dir}: submodel {k} learned the "
-                                 f"{model.geometry!r} geometry, not {args.agreement!r}")
-            report[k] = model_agreement(model)
+        if boundary is not None:
+            report[k] = boundary_agreement(boundary, k)
         else:
             report[k] = geometry_agreement(k, args.agreement, args.threshold, args.out)
         for kind, r in report[k].items():

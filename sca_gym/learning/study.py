@@ -136,18 +136,39 @@ def _departure(exact: np.ndarray, called: np.ndarray) -> dict:
             else None}
 
 
+def _agreement(number: int, called, truth_threshold: float) -> dict:
+    from ..dataset import load_dataset
+
+    out = {}
+    for kind, test in held_out_sets(number).items():
+        data = load_dataset(test)
+        out[kind] = _departure(data.distance < truth_threshold, called(data))
+    return out
+
+
 def model_agreement(model, truth_threshold: float = 0.01) -> dict:
     """How a model's calls (collided where Gamma <= 0) depart from the exact meshes'
     labels (collided below ``truth_threshold``) on its submodel's held-out postures,
     whatever ground truth it learned: the question for a model of another geometry,
     which :func:`~sca_gym.learning.evaluate.evaluate_model` refuses to score."""
-    from ..dataset import load_dataset
+    return _agreement(model.submodel, lambda data: model.gamma(data.features) <= 0,
+                      truth_threshold)
 
-    out = {}
-    for kind, test in held_out_sets(model.submodel).items():
-        data = load_dataset(test)
-        out[kind] = _departure(data.distance < truth_threshold, model.gamma(data.features) <= 0)
-    return out
+
+def boundary_agreement(boundary, number: int, truth_threshold: float = 0.01) -> dict:
+    """:func:`model_agreement` for submodel ``number`` of a loaded model set (a
+    :class:`~sca_gym.boundary.Boundary`), mirrored submodels included: their calls
+    come through the partner's network, as the set serves them."""
+    from ..dataset.sampler import submodel_postures
+    from ..submodels import submodel
+
+    sm = submodel(number)
+
+    def called(data) -> np.ndarray:
+        q = submodel_postures(boundary.robot, sm, data.features)
+        return boundary.gamma_of(q, [number])[:, 0] <= 0
+
+    return _agreement(number, called, truth_threshold)
 
 
 def run_variant(variant: Variant, out: str, progress: bool = False) -> dict:
