@@ -277,3 +277,36 @@ def test_the_filters_margin_is_the_one_its_rows_keep(boundary):
                                                                   np.exp(-1.0))), atol=1e-9)
     with pytest.raises(ValueError, match="margin"):
         env.margin = float("nan")
+
+
+def test_self_contacts_are_the_non_adjacent_ones_of_an_unfiltered_query(robot):
+    # The sim filters adjacent pairs out of PyBullet's broad phase (to skip their
+    # narrow phase); a client without that filter finds the same non-adjacent contacts.
+    import pybullet
+
+    from sca_gym.sim import ICubSim
+
+    sim = ICubSim(robot)
+    raw = pybullet.connect(pybullet.DIRECT)
+    body = pybullet.loadURDF(robot.resolved_urdf(), useFixedBase=True,
+                             flags=pybullet.URDF_MERGE_FIXED_LINKS
+                             | pybullet.URDF_USE_SELF_COLLISION, physicsClientId=raw)
+    rng = np.random.default_rng(5)
+    touching = 0
+    try:
+        for _ in range(60):
+            q = robot.lower + rng.random(robot.n_joints) * (robot.upper - robot.lower)
+            sim.set_posture(q)
+            for j, v in zip(sim.joints, q, strict=True):
+                pybullet.resetJointState(body, int(j), float(v), physicsClientId=raw)
+            pybullet.performCollisionDetection(physicsClientId=raw)
+            pairs = {tuple(sorted((p[3], p[4]))) for p in pybullet.getContactPoints(
+                body, body, physicsClientId=raw)}
+            expected = sorted({tuple(sorted((sim.link_names[a], sim.link_names[b])))
+                               for a, b in pairs if a != b and (a, b) not in sim._adjacent})
+            assert sim.self_contacts() == expected
+            touching += bool(expected)
+    finally:
+        pybullet.disconnect(raw)
+        sim.close()
+    assert touching >= 5  # the postures exercise contacts, not only free space
