@@ -12,7 +12,9 @@ solves
 
 (:func:`sca_gym.constraints.collision_rows`; s = ``scale``, the action's own bound, and
 m = ``margin``) and passes ``dq / scale`` on. When u clipped to the box already
-satisfies every collision row it is the QP's optimum and no QP is solved. The joints
+satisfies every collision row it is the QP's optimum and no QP is solved; when it
+violates one row alone, the QP of that row and the box is solved in closed form, which
+is the whole QP's optimum when it satisfies the other rows (most QP steps). The joints
 outside J are not moved by the env, so their gradient columns drop out. If the QP fails
 or is infeasible, the filter stops the robot (dq = 0, safe from a free posture) and
 says so.
@@ -47,7 +49,8 @@ class SafetyFilter(gym.ActionWrapper):
             fastest single-posture path; float32 rounding is ~1e-5 in Gamma).
         solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
         margin: keep Gamma >= margin instead of >= 0.
-        skip_inactive: skip the QP when the clipped action satisfies every row (exact;
+        skip_inactive: skip the QP when the clipped action satisfies every row, or when
+            one row alone settles the step in closed form (exact;
             False always solves, to time the QP back ends).
     """
 
@@ -103,11 +106,11 @@ class SafetyFilter(gym.ActionWrapper):
         min_gamma = self._rows.min_gamma
         out = _box()(q, a, C, d, min_gamma, self._joints, self._lower, self._upper, scale,
                      act)
-        ok, u, lo, hi, boxed, inactive, change = out
+        ok, u, lo, hi, boxed, mode, change = out
         if not ok:
             check_action(action, shape)  # raises with the usual message
-        status, solver_status = "ok", "rows inactive"
-        if not (self.skip_inactive and inactive):  # act holds boxed / scale otherwise
+        status, solver_status = "ok", _SHORTCUTS[mode]
+        if not (self.skip_inactive and mode < 2):  # act holds the step otherwise
             res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
             solver_status = res.status
             if res.ok:
@@ -129,6 +132,7 @@ class SafetyFilter(gym.ActionWrapper):
 
 
 _POSTURE = (29,)
+_SHORTCUTS = ("rows inactive", "one row, closed form", None)
 
 
 def _posture(q) -> np.ndarray:
@@ -157,15 +161,38 @@ _BOX = None
 def _box():
     """The filter's per-step work after Gamma's rows, compiled:
     ``box(q, a, C, d, min_gamma, joints, lower, upper, scale, act) -> (ok, u, lo, hi,
-    boxed, inactive, change)``: u the clipped action in rad, the step's box
+    boxed, mode, change)``: u the clipped action in rad, the step's box
     ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)`` on the active joints, u projected on
-    it, whether the projection satisfies every row ``C dq <= d``, and ``|boxed - u|``;
-    ``act`` receives ``boxed / s``, the filtered action when no QP is needed; ok is
-    False for a non-finite action. One call instead of some twenty numpy calls, which
-    right after a physics step (cold caches) cost more than the arithmetic."""
+    it, and ``mode``:
+
+    * 0: the projection satisfies every row ``C dq <= d``; it is the QP's optimum;
+    * 1: it violates one row ``c dq <= e`` alone, and the QP restricted to that row and
+      the box, solved in closed form, satisfies every other row: that is the QP's
+      optimum too (the KKT conditions hold with one multiplier);
+    * 2: the QP is needed (several rows violated, or the one-row solution violates
+      another row or does not exist).
+
+    In modes 0 and 1 ``act`` receives the filtered action dq / s and ``change`` is
+    ``|dq - u|``; ok is False for a non-finite action. One call instead of some twenty
+    numpy calls, which right after a physics step (cold caches) cost more than the
+    arithmetic, and a QP solve only where one row cannot settle the step.
+
+    The one-row problem, ``min |x - u|^2`` s.t. ``c x <= e``, ``lo <= x <= hi``, has
+    the solution ``x(l) = clip(u - l c, lo, hi)`` for the smallest ``l >= 0`` with
+    ``c x(l) <= e``; ``c x(l)`` is piecewise linear and non-increasing in l, with
+    breakpoints where a coordinate reaches a bound, so l is found between two of
+    them."""
     global _BOX
     if _BOX is None:
         import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def along(u, c, lo, hi, lam):  # pragma: no cover - compiled
+            """c . clip(u - lam c, lo, hi)."""
+            s = 0.0
+            for j in range(len(u)):
+                s += c[j] * min(max(u[j] - lam * c[j], lo[j]), hi[j])
+            return s
 
         @numba.njit(cache=True, nogil=True)
         def box(q, a, C, d, min_gamma, joints, lower, upper, scale,
@@ -174,7 +201,7 @@ def _box():
             u, lo, hi, boxed = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
             for j in range(n):
                 if not np.isfinite(a[j]):
-                    return False, u, lo, hi, boxed, False, 0.0
+                    return False, u, lo, hi, boxed, 2, 0.0
             change = 0.0
             for j in range(n):
                 qj = q[joints[j]]
@@ -184,13 +211,51 @@ def _box():
                 boxed[j] = min(max(u[j], lo[j]), hi[j])
                 act[j] = min(max(boxed[j] / scale, -1.0), 1.0)
                 change += (boxed[j] - u[j]) ** 2
-            inactive = True
+            row, violated = -1, 0
             for i in range(len(d)):
                 s = 0.0
                 for j in range(n):
                     s += C[i, j] * boxed[j]
-                inactive = inactive and s <= d[i]
-            return True, u, lo, hi, boxed, inactive, np.sqrt(change)
+                if s > d[i]:
+                    row, violated = i, violated + 1
+            if violated == 0:
+                return True, u, lo, hi, boxed, 0, np.sqrt(change)
+            if violated > 1:
+                return True, u, lo, hi, boxed, 2, 0.0
+            c, e = C[row], d[row]
+            breaks = np.empty(2 * n)
+            m = 0
+            for j in range(n):
+                if c[j] != 0.0:
+                    for t in ((u[j] - hi[j]) / c[j], (u[j] - lo[j]) / c[j]):
+                        if t > 0.0:
+                            breaks[m] = t
+                            m += 1
+            breaks = np.sort(breaks[:m])
+            prev, g_prev, lam = 0.0, along(u, c, lo, hi, 0.0), -1.0
+            for k in range(m):
+                g = along(u, c, lo, hi, breaks[k])
+                if g <= e:  # linear between the two breakpoints
+                    lam = prev + (g_prev - e) * (breaks[k] - prev) / (g_prev - g)
+                    break
+                prev, g_prev = breaks[k], g
+            if lam < 0.0:  # the box alone cannot satisfy the row
+                return True, u, lo, hi, boxed, 2, 0.0
+            x = np.empty(n)
+            for j in range(n):
+                x[j] = min(max(u[j] - lam * c[j], lo[j]), hi[j])
+            for i in range(len(d)):
+                if i != row:
+                    s = 0.0
+                    for j in range(n):
+                        s += C[i, j] * x[j]
+                    if s > d[i]:
+                        return True, u, lo, hi, boxed, 2, 0.0
+            change = 0.0
+            for j in range(n):
+                act[j] = min(max(x[j] / scale, -1.0), 1.0)
+                change += (x[j] - u[j]) ** 2
+            return True, u, lo, hi, boxed, 1, np.sqrt(change)
 
         _BOX = box
     return _BOX

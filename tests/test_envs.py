@@ -152,6 +152,32 @@ def test_skipping_inactive_rows_gives_the_qp_solution(boundary):
     assert skipped > 0
 
 
+def test_the_closed_form_one_row_step_is_the_qp_solution(boundary):
+    """Where one row alone is violated, the closed-form step is DAQP's optimum over all
+    rows; several violated rows still go to the QP."""
+    env = gym.make("sca_gym/ICubReach-v0")
+    fast = sca_gym.SafetyFilter(env, boundary)
+    full = sca_gym.SafetyFilter(env, boundary, skip_inactive=False)
+    rng = np.random.default_rng(4)
+    modes = {}
+    for episode in range(12):
+        env.reset(seed=episode)
+        if episode % 2:
+            _put(env, "hands_crossed")  # deep in the rows: several of them violated
+        for _ in range(25):
+            a = rng.uniform(-1, 1, 17).astype(np.float32)
+            got, want = fast.action(a), full.action(a)
+            np.testing.assert_allclose(got, want, atol=1e-6)
+            status = fast.last_info["solver_status"]
+            modes[status] = modes.get(status, 0) + 1
+            if status == "one row, closed form":
+                assert fast.last_info["change"] == pytest.approx(
+                    full.last_info["change"], abs=1e-6)
+            env.step(got)
+    assert modes.get("one row, closed form", 0) >= 5, modes
+    assert modes.get("solved", 0) >= 1, modes  # the QP serves the rest
+
+
 def test_compiled_filter_step_matches_the_numpy_path(robot):
     """The default filter evaluates Gamma inside its compiled step (float32 kernel); a
     numpy-backend Boundary goes through the same terms from Python. Same actions."""
