@@ -20,7 +20,7 @@ def cmd_dataset(args: argparse.Namespace) -> int:
         near_band=args.near_band if args.near_band is not None else NEAR - COLLIDED,
         ratios=None if args.uniform else tuple(args.ratios), balance=args.balance,
         budget=args.budget, chunk_size=args.chunk_size, quantize=args.quantize,
-        geometry=args.geometry,
+        geometry=args.geometry, at_limits=args.at_limits,
         robot=args.model)
     manifest = generate_dataset(config, args.out, workers=args.workers, backend=args.backend,
                                 ray_address=args.ray_address, progress=not args.quiet)
@@ -225,6 +225,9 @@ def register(sub) -> None:
                    help="ground-truth collision geometry: exact meshes, or the hands as "
                         "their convex hull or bounding box, or as the paper authors' palm "
                         "boxes")
+    p.add_argument("--at-limits", type=float, default=0.0, metavar="SHARE",
+                   help="share of the joints of each uniform proposal put at one of their "
+                        "limits (the joint box's corners, where saturating policies go)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")

@@ -53,6 +53,11 @@ class DatasetConfig:
         geometry: the ground truth's collision geometry (:data:`sca_gym.geometry.
             GEOMETRIES`); left out of :meth:`to_dict` (and so of :attr:`key`) when
             "exact", so that datasets made before the choice existed keep their key.
+        at_limits: share of the joints of each uniform proposal put at one of their
+            limits (either, at random): the corners and faces of the joint box, where
+            saturating policies and IK solutions rest and plain uniform sampling never
+            goes. 0 (the default, left out of :meth:`to_dict` like "exact") is plain
+            uniform sampling.
     """
 
     submodel: int
@@ -69,6 +74,7 @@ class DatasetConfig:
     quantize: int | None = None
     robot: str = DEFAULT_MODEL
     geometry: str = "exact"
+    at_limits: float = 0.0
 
     def __post_init__(self) -> None:
         from ..geometry import check_geometry
@@ -96,6 +102,8 @@ class DatasetConfig:
             raise ValueError(f"quantize must be None or 2..16 bits, got {self.quantize!r}")
         if not isinstance(self.family, int) or self.family < 1:
             raise ValueError(f"family must be a positive integer, got {self.family!r}")
+        if not (math.isfinite(self.at_limits) and 0.0 <= self.at_limits <= 1.0):
+            raise ValueError(f"at_limits must be a share in [0, 1], got {self.at_limits!r}")
         if self.budget < 1:
             raise ValueError(f"budget must be >= 1 proposal per record, got {self.budget}")
 
@@ -131,6 +139,8 @@ class DatasetConfig:
         d["ratios"] = list(self.ratios) if self.ratios is not None else None
         if d["geometry"] == "exact":
             del d["geometry"]
+        if d["at_limits"] == 0.0:
+            del d["at_limits"]
         return d
 
     @classmethod

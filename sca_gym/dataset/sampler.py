@@ -124,6 +124,9 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
                 rest = any(need[b] > 0 and b not in targets for b in range(3))
                 n_pert = m // 2 if rest else m - m // 4
         uniform = rng.random((m, sm.dim))
+        if config.at_limits > 0.0:  # some joints at a limit (the draws only then)
+            at = rng.random(uniform.shape) < config.at_limits
+            uniform[at] = rng.integers(0, 2, int(at.sum()))
         x = uniform.copy()
         parent = np.full(m, -1, dtype=np.int64)
         if n_pert:
