@@ -108,6 +108,9 @@ def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
         assert row["filtered"]["steps"] == row["unfiltered"]["steps"]
         assert row["steps_per_s_ratio"] == pytest.approx(
             row["filtered"]["steps_per_s"] / row["unfiltered"]["steps_per_s"])
+        held = row["constant_action"]
+        # (episodes end at success, so the step counts may differ)
+        assert held["filtered"]["episodes"] == held["unfiltered"]["episodes"] == 2
     assert (tmp_path / "env.png").exists()
 
 

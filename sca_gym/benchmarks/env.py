@@ -2,7 +2,9 @@
 
 For each reaching env, ``episodes`` episodes of a uniform random policy run twice with
 the same seeds (env and actions): unfiltered, and behind :class:`SafetyFilter`, the two
-alternating episode by episode after an untimed warm-up episode of each. Per run:
+alternating episode by episode after an untimed warm-up episode of each. Then the same
+for a policy that holds one random action per episode, which drives the joints to their
+limits as trained deterministic policies do (its collision figures). Per run:
 self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
 episodes with any collision, filter fallbacks, env steps per second. The filter's own
 time per step is measured for every QP back end on the same postures and actions
@@ -26,14 +28,17 @@ from .timing import emit
 ENVS = ("sca_gym/ICubReach-v0", "sca_gym/ICubReachBimanual-v0")
 
 
-def _episode(env, seed: int, filt: SafetyFilter | None) -> dict:
-    """One episode of the seeded random policy; its time, cost and filter record."""
+def _episode(env, seed: int, filt: SafetyFilter | None, constant: bool = False) -> dict:
+    """One episode of the seeded random policy (``constant``: one random action held
+    the whole episode); its time, cost and filter record."""
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     cost, steps, fallbacks, modified, filter_s, done = 0, 0, 0, 0, [], False
+    held = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
     start = time.perf_counter()
     while not done:
-        action = rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32)
+        action = held if constant else rng.uniform(-1.0, 1.0, env.action_space.shape
+                                                   ).astype(np.float32)
         if filt is not None:
             t = time.perf_counter()
             action = filt.action(action)
@@ -68,7 +73,8 @@ def _episodes(env, episodes: int, seed: int, filt: SafetyFilter | None) -> dict:
                     filt is not None)
 
 
-def _paired(env, episodes: int, seed: int, filt: SafetyFilter, progress: bool) -> dict:
+def _paired(env, episodes: int, seed: int, filt: SafetyFilter, progress: bool,
+            constant: bool = False) -> dict:
     """The same seeded episodes unfiltered and filtered, alternating, so that a drift
     of the machine's speed falls on both runs alike; one untimed episode of each first
     (PyBullet's caches, the compiled kernels' loading)."""
@@ -76,8 +82,8 @@ def _paired(env, episodes: int, seed: int, filt: SafetyFilter, progress: bool) -
     runs: dict[str, list] = {"unfiltered": [], "filtered": []}
     for ep in tqdm(range(episodes), desc="episodes", unit="episode", disable=not progress,
                    leave=False):
-        runs["unfiltered"].append(_episode(env, seed + ep, None))
-        runs["filtered"].append(_episode(env, seed + ep, filt))
+        runs["unfiltered"].append(_episode(env, seed + ep, None, constant))
+        runs["filtered"].append(_episode(env, seed + ep, filt, constant))
     return {"unfiltered": _summary(runs["unfiltered"], False),
             "filtered": _summary(runs["filtered"], True)}
 
@@ -105,14 +111,20 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
                                  skip_inactive=False)
             row["filter_ms"][f"{name} QP"] = _episodes(env, timing_episodes, seed,
                                                        other)["filter_median_ms"]
-        u, f = row["unfiltered"], row["filtered"]
-        # None when the filtered run had no collision step at all (ratio unbounded)
-        row["collision_step_ratio"] = (u["collision_steps_per_episode"]
-                                       / f["collision_steps_per_episode"]
-                                       if f["collision_steps_per_episode"] > 0 else None)
+        row["collision_step_ratio"] = _ratio(row)
+        # a policy that holds one action drives the joints to their limits, as trained
+        # deterministic policies do: the corners of the joint box (collisions only)
+        row["constant_action"] = _paired(env, episodes, seed, filt, progress, constant=True)
+        row["constant_action"]["collision_step_ratio"] = _ratio(row["constant_action"])
         report["envs"][env_id] = row
         env.close()
     return emit(report, print_table, out, plot, _plot)
+
+
+def _ratio(row: dict) -> float | None:
+    """Unfiltered over filtered collision steps; None when the filtered run had none."""
+    u, f = (row[k]["collision_steps_per_episode"] for k in ("unfiltered", "filtered"))
+    return u / f if f > 0 else None
 
 
 def print_table(report: dict) -> None:
@@ -134,6 +146,14 @@ def print_table(report: dict) -> None:
         print(f"{'':<32}steps/s filtered / unfiltered: "
               f"{100 * row['steps_per_s_ratio']:.1f} % (episodes alternating); the "
               f"filter's mean step {row['filtered']['filter_mean_ms']:.3f} ms")
+        c = row["constant_action"]
+        ratio = c["collision_step_ratio"]
+        print(f"{'':<32}constant-action policy: collision steps per episode "
+              f"{c['unfiltered']['collision_steps_per_episode']:.2f} unfiltered, "
+              f"{c['filtered']['collision_steps_per_episode']:.2f} filtered ("
+              + (f"{ratio:.1f}x fewer" if ratio is not None else "none") + "), episodes "
+              f"with a collision {100 * c['unfiltered']['episodes_with_collision']:.0f} % / "
+              f"{100 * c['filtered']['episodes_with_collision']:.0f} %")
 
 
 def _plot(report: dict, path: str) -> None:
