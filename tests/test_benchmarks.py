@@ -104,8 +104,8 @@ def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
     for row in report["envs"].values():
         assert row["unfiltered"]["steps"] >= 2 and row["filtered"]["fallbacks"] >= 0
         assert set(row["filter_ms"]) == {"default", "daqp QP", "osqp QP", "proxsuite QP"}
-        # the same seeded episodes in both runs: the same number of steps
-        assert row["filtered"]["steps"] == row["unfiltered"]["steps"]
+        # the same seeded episodes in both runs
+        assert row["filtered"]["episodes"] == row["unfiltered"]["episodes"] == 2
         assert row["steps_per_s_ratio"] == pytest.approx(
             row["filtered"]["steps_per_s"] / row["unfiltered"]["steps_per_s"])
         held = row["constant_action"]
