@@ -70,17 +70,18 @@ def bucket_metrics(gamma: np.ndarray, distance: np.ndarray, threshold: float,
 
 def held_out_sets(number: int, root: str | None = None) -> dict[str, str]:
     """The held-out sets of submodel ``number`` that exist: the committed balanced,
-    uniform and rejection-sampled sets (the last, where not committed, from
-    ``data/test/smNN-rejection`` when made)."""
+    uniform, rejection-sampled and joint-limit sets (the last two, where not committed,
+    from ``data/test/smNN-rejection`` and ``data/test/smNN-limits`` when made)."""
     from importlib import resources
 
     shipped = str(resources.files("sca_gym.models") / "icub_v2_5" / "testsets")
     sets = {kind: os.path.join(shipped, f"sm{number:02d}-{kind}.npz")
-            for kind in ("balanced", "uniform", "rejection")}
-    rejection = os.path.join(root or "data/test", f"sm{number:02d}-rejection")
-    if not os.path.exists(sets["rejection"]) and os.path.exists(
-            os.path.join(rejection, "manifest.json")):
-        sets["rejection"] = rejection
+            for kind in ("balanced", "uniform", "rejection", "limits")}
+    for kind in ("rejection", "limits"):
+        made = os.path.join(root or "data/test", f"sm{number:02d}-{kind}")
+        if not os.path.exists(sets[kind]) and os.path.exists(
+                os.path.join(made, "manifest.json")):
+            sets[kind] = made
     return {k: v for k, v in sets.items() if os.path.exists(v)}
 
 
@@ -263,7 +264,7 @@ def study_table(folder: str) -> str:
                  f"{r['records'] // 1000}k",
                  f"{100 * v['threshold']:g} cm", "-".join(map(str, v["hidden"])),
                  f"{r['train']['accuracy']:.4f}"]
-        for kind in ("balanced", "rejection", "uniform"):
+        for kind in _TABLE_SETS:
             m = r["tests"].get(kind)
             cells += ([f"{m['accuracy']:.4f}", f"{m['TPR']:.3f}", f"{m['TNR']:.3f}",
                        f"{m['collided_accuracy']:.3f} / {m['near_accuracy']:.3f} / "
@@ -271,5 +272,8 @@ def study_table(folder: str) -> str:
         rows.append("| " + " | ".join(cells) + " |")
     head = ("| SM | variant | geometry | records | collided below | network | train acc | "
             + " | ".join(f"{k} acc | TPR | TNR | by bucket (c / n / f)"
-                         for k in ("balanced", "rejection", "uniform")) + " |")
-    return "\n".join([head, "|" + "---|" * (7 + 12)] + rows)
+                         for k in _TABLE_SETS) + " |")
+    return "\n".join([head, "|" + "---|" * (7 + 4 * len(_TABLE_SETS))] + rows)
+
+
+_TABLE_SETS = ("balanced", "rejection", "uniform", "limits")
