@@ -133,7 +133,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.rescore:
         from ..learning.study import rescore
 
-        print(f"rescored {len(rescore(args.out))} saved variants in {args.out}")
+        done = rescore(args.out, args.submodel, args.name)
+        print(f"rescored {len(done)} saved variants in {args.out}")
         return 0
     if args.agreement:
         return _print_agreement(args)

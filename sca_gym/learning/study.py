@@ -229,14 +229,16 @@ def _score(network, variant: Variant, out: str) -> tuple[dict, dict]:
     return tests, vs_exact
 
 
-def rescore(out: str) -> list[str]:
-    """Judge every saved variant network in ``out`` on the held-out sets that exist now
-    (e.g. rejection-sampled sets made after it trained); returns the results updated."""
+def rescore(out: str, submodel: int | None = None, name: str | None = None) -> list[str]:
+    """Judge every saved variant network in ``out`` (or those of ``submodel`` and
+    ``name``) on the held-out sets that exist now (e.g. rejection-sampled sets made
+    after it trained); returns the results updated."""
     from ..io import read_npz
     from .network import Network
 
     updated = []
-    for path in sorted(glob.glob(os.path.join(out, "sm*.json"))):
+    pattern = (f"sm{submodel:02d}" if submodel else "sm*") + f"-{name or '*'}.json"
+    for path in sorted(glob.glob(os.path.join(out, pattern))):
         weights = path.removesuffix(".json") + ".npz"
         if not os.path.exists(weights):
             continue

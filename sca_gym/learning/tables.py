@@ -11,7 +11,7 @@ from ..submodels import SUBMODELS
 from .evaluate import evaluate_boundary, gamma_margin_rates
 from .paper import TABLE_VI, paper_row
 
-_KINDS = ("balanced", "uniform", "rejection")
+_KINDS = ("balanced", "uniform", "rejection", "limits")
 
 
 def _cell(v, digits: int = 4) -> str:
@@ -28,26 +28,31 @@ def testsets_folder(boundary) -> str:
 
 def models_table(boundary) -> str:
     """Markdown: per submodel its network, the committed held-out sets' accuracy, TPR,
-    TNR, the near bucket called free (1 to 5 cm), the rejection-sampled accuracy and the
-    uniform false-free rate, and the paper's test accuracy / TNR; then the means."""
+    TNR, the near bucket called free (1 to 5 cm), the rejection-sampled accuracy, the
+    false-free rates of the uniform and the joint-limit sets (half the joints at a
+    limit, where saturating policies go), and the paper's test accuracy / TNR; then the
+    means. A set a card has no metrics of is judged through the set's fused Gamma."""
     testsets = testsets_folder(boundary)
     lines = ["| SM | network | params | balanced acc | TPR | TNR | near called free | "
-             "rejection acc | uniform false-free | paper acc / TNR |", "|" + "---|" * 10]
+             "rejection acc | uniform false-free | joint-limit false-free | "
+             "paper acc / TNR |", "|" + "---|" * 11]
     means = []
     for sm in SUBMODELS:
         card = boundary.cards.get(sm.number)
+        m = dict(card.get("metrics", {})) if card is not None else {}
+        for kind in _KINDS:  # mirrored submodels, sets newer than the card
+            path = os.path.join(testsets, f"sm{sm.number:02d}-{kind}.npz")
+            if kind not in m and os.path.exists(path):
+                m[kind] = evaluate_boundary(boundary, sm.number, path,
+                                            boundary.margins[sm.number])
         if card is not None:
-            m = card.get("metrics", {})
             widths = card["architecture"].get("widths", [])
             net, params = "-".join(map(str, widths[1:-1])), str(card["n_parameters"])
         else:  # mirrored through the partner's network
-            m = {kind: evaluate_boundary(boundary, sm.number, path, boundary.margins[sm.number])
-                 for kind in _KINDS if os.path.exists(path := os.path.join(
-                     testsets, f"sm{sm.number:02d}-{kind}.npz"))}
             net, params = f"mirror of {sm.mirror_of}", "-"
         if boundary.margins[sm.number] != boundary.margin:
             net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
-        b, u, r = (m.get(kind, {}) for kind in _KINDS)
+        b, u, r, lim = (m.get(kind, {}) for kind in _KINDS)
         near = b.get("by_bucket", {}).get("near")
         ref = paper_row(TABLE_VI, sm.number)
         means.append([b.get("accuracy", np.nan), b.get("TNR", np.nan),
@@ -55,12 +60,12 @@ def models_table(boundary) -> str:
         lines.append(f"| {sm.number} | {net} | {params} | {_cell(b.get('accuracy'))} | "
                      f"{_cell(b.get('TPR'))} | {_cell(b.get('TNR'))} | {_cell(near, 3)} | "
                      f"{_cell(r.get('accuracy'))} | {_cell(u.get('false_free_rate'))} | "
-                     f"{ref[3]:.3f} / {ref[5]:.3f} |")
+                     f"{_cell(lim.get('false_free_rate'))} | {ref[3]:.3f} / {ref[5]:.3f} |")
     cols = np.array(means, dtype=float).T
     # a mean over all ten submodels, or none
     acc, tnr, near, rej = (float(c.mean()) if np.isfinite(c).all() else None for c in cols)
     lines.append(f"| mean | | | {_cell(acc)} | | {_cell(tnr)} | {_cell(near, 3)} | "
-                 f"{_cell(rej)} | | "
+                 f"{_cell(rej)} | | | "
                  f"0.990 / 0.995 |")
     return "\n".join(lines)
 
