@@ -53,6 +53,10 @@ def _spread(values: list[float]) -> dict:
 def summarize(runs: list[dict]) -> dict:
     """Mean and spread over seeds, per evaluation step (steps every seed reached)."""
     steps = sorted(set.intersection(*({c["timesteps"] for c in r["curve"]} for r in runs)))
+    # the final evaluation comes a rollout after the last periodic one (PPO: 200704
+    # after 200000): one point, the final one
+    steps = [t for t, nxt in zip(steps, [*steps[1:], None], strict=True)
+             if nxt is None or nxt - t > 0.01 * steps[-1]]
     by_step = [{c["timesteps"]: c for c in r["curve"]} for r in runs]
     out = {"seeds": [r["seed"] for r in runs], "timesteps": steps}
     for metric in METRICS:
