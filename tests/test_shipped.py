@@ -114,3 +114,24 @@ def test_a_model_sets_agreement_serves_its_mirrored_submodels(robot):
     mirrored = boundary_agreement(boundary, 6)
     assert set(mirrored) >= {"balanced", "uniform"}
     assert 0 <= mirrored["uniform"]["collided_called_free"] < 0.2
+
+
+def test_the_paper_protocol_set_learned_its_own_geometry(robot):
+    # nn-paper: the authors' palm boxes and 1 mm, judged on its own rejection-sampled
+    # sets (testsets-paper); refused against a checker of the exact meshes
+    from sca_gym.mesh_checker import MeshChecker
+
+    folder = models_folder("icub_v2_5", "paper")
+    boundary = Boundary.load("icub_v2_5", "paper", robot)
+    assert boundary.geometry == "paper" and boundary.margin == 0.001
+    assert boundary.sources[5] == 3 and boundary.sources[6] == 2  # mirrored, as in the paper
+    with pytest.raises(ValueError, match="paper"):
+        boundary.check_truth(MeshChecker(robot))
+    tests = os.path.join(os.path.dirname(folder), "testsets-paper")
+    for k in (1, 4, 9):
+        model = load_model(folder, k, robot)
+        recorded = model.card["metrics"]["rejection"]
+        assert (recorded["geometry"], recorded["sampling"]) == ("paper", "rejection")
+        fresh = evaluate_model(model, os.path.join(tests, f"sm{k:02d}-rejection.npz"))
+        assert fresh["content_hash"] == recorded["content_hash"]
+        assert fresh["accuracy"] == pytest.approx(recorded["accuracy"], abs=1e-12)
