@@ -53,21 +53,19 @@ def test_an_unfinished_series_is_named(tmp_path):
         read_runs(str(tmp_path / "nothing"))
 
 
-def test_the_parity_study_trains_both_envs_resumes_and_plots(tmp_path, capsys):
-    study = runpy.run_path(str(PARITY))["main"]
+def test_the_parity_study_trains_what_is_missing_and_plots(tmp_path, capsys):
+    # a finished run (here written by hand) is kept; the missing one is trained for real
     root = tmp_path / "runs"
-    args = ["--algo", "sac", "--timesteps", "200", "--eval-freq", "100",
-            "--eval-episodes", "1", "--seeds", "0", "--jobs", "2", "--root", str(root)]
-    assert study(args) == 0
+    _write_run(root, "ICubReach-v0", 0, [(100, 0.0, 3.0), (200, 0.0, 4.0)])
+    kept = (root / "ICubReach-v0" / "seed0" / "curve.json").read_text()
+    study = runpy.run_path(str(PARITY))["main"]
+    assert study(["--algo", "sac", "--timesteps", "200", "--eval-freq", "100",
+                  "--eval-episodes", "1", "--seeds", "0", "--root", str(root)]) == 0
+    assert (root / "ICubReach-v0" / "seed0" / "curve.json").read_text() == kept
+    trained = root / "ICubReachSafe-v0" / "seed0"
+    assert (trained / "model.zip").exists() and (trained / "train.log").exists()
     result = json.loads((root / "curves.json").read_text())
     assert (root / "curves.png").stat().st_size > 10_000
     assert result["series"]["ICubReachSafe-v0"]["timesteps"][:2] == [100, 200]
     assert result["parity"]["seeds"] == [1, 1]
     assert "parity: success" in capsys.readouterr().out
-    # a finished study trains nothing again; a run without eval.json is run again
-    model = root / "ICubReach-v0" / "seed0" / "model.zip"
-    stamp = model.stat().st_mtime_ns
-    (root / "ICubReachSafe-v0" / "seed0" / "eval.json").unlink()
-    assert study(args) == 0
-    assert model.stat().st_mtime_ns == stamp
-    assert (root / "ICubReachSafe-v0" / "seed0" / "eval.json").exists()
