@@ -26,11 +26,16 @@ from sca_gym.cli import main as sca_gym
 TRAIN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "train.py")
 
 
+def run_dir(root: str, env: str, seed: int) -> str:
+    """Where one run writes: ``ROOT/ENV/seedK`` (the layout ``sca-gym plot curves`` reads)."""
+    return os.path.join(root, env, f"seed{seed}")
+
+
 def train_command(env: str, seed: int, args: argparse.Namespace) -> list[str]:
     return [sys.executable, TRAIN, "--algo", args.algo, "--env", f"sca_gym/{env}",
             "--timesteps", str(args.timesteps), "--seed", str(seed),
             "--eval-freq", str(args.eval_freq), "--eval-episodes", str(args.eval_episodes),
-            "--out", os.path.join(args.root, env, f"seed{seed}"), "--no-progress"]
+            "--out", run_dir(args.root, env, seed), "--no-progress"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,13 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # alternate the envs, so that a study cut short holds both at the same seeds
     todo = [(env, seed) for seed in args.seeds for env in args.envs
-            if not os.path.exists(os.path.join(args.root, env, f"seed{seed}", "eval.json"))]
+            if not os.path.exists(os.path.join(run_dir(args.root, env, seed), "eval.json"))]
     environ = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
     def run(job: tuple[str, int]) -> int:
         env, seed = job
-        os.makedirs(os.path.join(args.root, env, f"seed{seed}"), exist_ok=True)
-        log = os.path.join(args.root, env, f"seed{seed}", "train.log")
+        os.makedirs(run_dir(args.root, env, seed), exist_ok=True)
+        log = os.path.join(run_dir(args.root, env, seed), "train.log")
         print(f"training {env} seed {seed} (log: {log})", flush=True)
         with open(log, "w") as fh:
             return subprocess.run(train_command(env, seed, args), stdout=fh,
