@@ -78,7 +78,8 @@ def _paired(env, episodes: int, seed: int, filt: SafetyFilter, progress: bool,
     """The same seeded episodes unfiltered and filtered, alternating, so that a drift
     of the machine's speed falls on both runs alike; one untimed episode of each first
     (PyBullet's caches, the compiled kernels' loading)."""
-    _episode(env, seed + episodes, None), _episode(env, seed + episodes, filt)
+    for warm_up in (None, filt):
+        _episode(env, seed + episodes, warm_up)
     runs: dict[str, list] = {"unfiltered": [], "filtered": []}
     for ep in tqdm(range(episodes), desc="episodes", unit="episode", disable=not progress,
                    leave=False):
