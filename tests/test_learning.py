@@ -245,10 +245,11 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     # The recipe is the whole making of a model collection: datasets, packed test sets,
     # one network per submodel at its own widths, metrics in the cards; run twice, the
     # second run trains nothing.
-    recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100, "size_of": {"9": 400}},
+    recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100, "at_limits": 0.25,
+                        "folder": "train-at-limits", "size_of": {"9": 400}},
               "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
               "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "mirrored": [10],
-                                  "hidden": [8, 4], "max_epochs": 3}}}
+                                  "hidden": [8, 4], "max_epochs": 3, "max_minutes": 2}}}
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
     out, data = tmp_path / "models", tmp_path / "data"
@@ -260,9 +261,12 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     assert card["architecture"]["widths"] == [9, 8, 4, 2]
     assert card["dataset"]["records"] == 400
     assert card["ground_truth"] == {"geometry": "exact", "collided_below_m": 0.01,
-                                    "sampling": "perturbation"}
+                                    "sampling": "perturbation", "at_limits": 0.25}
     assert card["metrics"]["balanced"]["sampling"] == "perturbation"
     assert "--size 400" in card["recipe"]["dataset_command"]
+    assert "--at-limits 0.25" in card["recipe"]["dataset_command"]
+    assert card["dataset"]["path"] == str(data / "train-at-limits" / "sm09")
+    assert card["training"]["config"]["max_minutes"] == 2
     assert (out / "testsets" / "sm09-balanced.npz").exists()
     assert (out / "testsets" / "sm10-balanced.npz").exists()  # judged through 9's network
     assert json.loads((out / "nn-1cm" / "set.json").read_text()) == {"margin_m": 0.01,

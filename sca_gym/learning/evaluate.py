@@ -8,7 +8,7 @@ import numpy as np
 
 from .metrics import confusion
 from .model import BoundaryModel
-from .train import sampling
+from .train import sampling_record
 
 
 def check_geometry_match(model_geometry: str, truth_geometry: str, what: str) -> None:
@@ -68,7 +68,7 @@ def evaluate_model(model: BoundaryModel, data_path: str, margin: float | None = 
                                      float(model.card["thresholds_m"]["near"]))
     metrics.update({"dataset": data_path, "content_hash": data.content_hash,
                     "margin_m": margin, "uniform": data.config.uniform,
-                    "geometry": data.config.geometry, "sampling": sampling(data.config),
+                    "geometry": data.config.geometry, **sampling_record(data.config),
                     "eval_us_per_posture": 1e6 * median_eval_seconds(model.gamma,
                                                                        data.features)})
     return metrics

@@ -1,13 +1,13 @@
 """The recipe of a shipped model collection, as data, and the run that rebuilds it.
 
 A recipe (``models/<robot>/recipe.json``) says, per submodel, how large its training
-dataset is; which held-out test sets are drawn and how; and, per model set
+dataset is and how it is drawn; which held-out test sets are drawn and how; and, per model set
 (``nn-1cm``, ``nn-3cm``), the collided threshold, the submodels and each one's hidden
 widths. :func:`rebuild` runs it: it generates every dataset (resuming or growing what is
-on disk; under ``DATA_ROOT/train/smNN``, or ``train-<geometry>`` for another geometry
-than the exact meshes), packs the test sets, trains each network whose card does not already record
-the recipe's configuration on the same data, and records the held-out metrics in the
-cards. Interrupted, the same call goes on where it stopped.
+on disk; under ``DATA_ROOT/<train folder>/smNN``, suffixed ``-<geometry>`` for another
+geometry than the exact meshes), packs the test sets, trains each network whose card
+does not already record the recipe's configuration on the same data, and records the
+held-out metrics in the cards. Interrupted, the same call goes on where it stopped.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ RECIPE = "recipe.json"
 class Recipe:
     """A parsed ``recipe.json`` (see the shipped one for every field)."""
 
-    train: dict  #: dataset options of the training sets; "size_of": {submodel: size}
+    train: dict  #: dataset options of the training sets; "size_of": {submodel: size},
+    #: "folder": where under DATA_ROOT they go (default "train")
     tests: dict  #: kind -> dataset options of a held-out set
     sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
     geometry: str = "exact"
@@ -47,9 +48,15 @@ class Recipe:
                    raw.get("torch_threads"))
 
     def train_options(self, number: int) -> dict:
-        opts = {k: v for k, v in self.train.items() if k != "size_of"}
+        opts = {k: v for k, v in self.train.items() if k not in ("size_of", "folder")}
         opts["size"] = int(self.train.get("size_of", {}).get(str(number), opts["size"]))
         return opts
+
+    def train_folder(self, data_root: str, number: int) -> str:
+        """The training set's folder: ``DATA_ROOT/<folder>[-<geometry>]/smNN``."""
+        suffix = "" if self.geometry == "exact" else f"-{self.geometry}"
+        return os.path.join(data_root, self.train.get("folder", "train") + suffix,
+                            f"sm{number:02d}")
 
     def hidden(self, name: str, number: int) -> tuple[int, ...]:
         spec = self.sets[name]
@@ -124,7 +131,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     train_sets: dict[int, tuple[str, str]] = {}  # submodel: (folder, content hash)
     for k in filter(keep, recipe.tested()):
         if k in recipe.submodels():
-            folder = os.path.join(data_root, "train" + suffix, f"sm{k:02d}")
+            folder = recipe.train_folder(data_root, k)
             generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
                              workers=workers, progress=progress, log=log)
             train_sets[k] = folder, load_dataset(folder).content_hash
@@ -152,7 +159,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             data, data_hash = train_sets[k]
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
-                                 max_minutes=max_minutes)
+                                 max_minutes=float(spec.get("max_minutes", max_minutes)))
             card_path = model_files(target, k)[1]
             if not _up_to_date(card_path, config.to_dict(), data_hash):
                 command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", data,

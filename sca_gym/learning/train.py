@@ -168,11 +168,18 @@ def sampling(config) -> str:
     return "rejection" if config.balance == "none" else "perturbation"
 
 
+def sampling_record(config) -> dict:
+    """The sampling of a dataset for cards and metrics: ``{"sampling": ...}``, with
+    ``at_limits`` (the share of proposal joints put at a limit) where it is not 0."""
+    return {"sampling": sampling(config),
+            **({"at_limits": config.at_limits} if config.at_limits else {})}
+
+
 def ground_truth(data, margin: float) -> dict:
     """The ground truth a model was trained on: collision geometry, the collided
     threshold of its labels and the sampling of its training data."""
     return {"geometry": data.config.geometry, "collided_below_m": margin,
-            "sampling": sampling(data.config)}
+            **sampling_record(data.config)}
 
 
 def collided_labels(data, margin: float | None) -> tuple[np.ndarray, float]:
