@@ -19,6 +19,16 @@ outside J are not moved by the env, so their gradient columns drop out. If the Q
 or is infeasible, the filter stops the robot (dq = 0, safe from a free posture) and
 says so.
 
+With ``overlap`` the rows of the posture a step leads to are computed on the native
+kernel's worker thread while the env steps (the env's contacts and observation take
+~250 us; Gamma and its gradient for the ten submodels ~15 us), so the next step finds
+them ready. The worker spins for 2 ms after each job (a worker woken for each step
+costs as much as the rows), so it holds a second core while the env runs. That is free
+for one env in a process and costly where subprocess vector envs fill the cores (SB3's
+PPO on two ``SubprocVecEnv`` envs, two cores: 397-513 steps/s with it, 537-649
+without), so by default it is on in a main process with two cores or more and off in a
+child process.
+
 The wrapped env must expose, on ``env.unwrapped``, ``posture()`` (29,) rad,
 ``active_joints`` (indices into the 29) and ``action_scale`` (rad per unit action), as
 the sca-gym envs do.
@@ -52,11 +62,15 @@ class SafetyFilter(gym.ActionWrapper):
         skip_inactive: skip the QP when the clipped action satisfies every row, or when
             one row alone settles the step in closed form (exact;
             False always solves, to time the QP back ends).
+        overlap: compute the next posture's rows during the env's step (the module
+            docstring); default: where the native kernel serves, the process has two
+            cores or more and it is not a child process (a vector env's worker). The
+            actions are the same either way.
     """
 
     def __init__(self, env: gym.Env, boundary: Boundary | None = None,
                  solver: str | QPSolver = "daqp", margin: float = 0.0,
-                 skip_inactive: bool = True) -> None:
+                 skip_inactive: bool = True, overlap: bool | None = None) -> None:
         super().__init__(env)
         base = env.unwrapped
         for name in ("posture", "active_joints", "action_scale"):
@@ -68,11 +82,21 @@ class SafetyFilter(gym.ActionWrapper):
         self.skip_inactive = skip_inactive
         robot = self.boundary.robot
         self._joints = _active_joints(base.active_joints, robot.n_joints)
+        if overlap is None:
+            import multiprocessing
+
+            from .boundary import native
+
+            overlap = (self.boundary.packed is not None and native.cores() >= 2
+                       and multiprocessing.parent_process() is None)
+        self._overlap = bool(overlap)
         self.margin = margin  # builds the rows of eq. 6 on the active joints
         self._lower, self._upper = robot.lower[self._joints], robot.upper[self._joints]
         n = len(self._joints)
         self._H = 2.0 * np.eye(n)
         self._no_eq = (np.zeros((0, n)), np.zeros(0))
+        self._work = np.empty((4, n))  # the compiled step's u, box bounds, boxed u
+        self._next = np.empty(robot.n_joints)  # the posture the filtered step leads to
         self.last_info: dict = {}
         if hasattr(base, "compute_reward"):  # goal-conditioned envs: HER reads it here
             self.compute_reward = base.compute_reward
@@ -84,7 +108,18 @@ class SafetyFilter(gym.ActionWrapper):
 
     @margin.setter
     def margin(self, value: float) -> None:
-        self._rows = self.boundary.rows(self._joints, value)  # checks the value
+        self._rows = self.boundary.rows(self._joints, value,  # checks the value
+                                        threaded=self._overlap)
+
+    @property
+    def overlap(self) -> bool:
+        """Whether the next posture's rows are computed while the env steps."""
+        return self._rows.threaded
+
+    @property
+    def rows(self):
+        """The :class:`~sca_gym.boundary.rows.GammaRows` the filter constrains with."""
+        return self._rows
 
     def action(self, action):
         shape = self.action_space.shape
@@ -104,14 +139,15 @@ class SafetyFilter(gym.ActionWrapper):
         except ValueError:
             raise ValueError("the env's posture contains NaN or inf; reset the env") from None
         min_gamma = self._rows.min_gamma
-        out = _box()(q, a, C, d, min_gamma, self._joints, self._lower, self._upper, scale,
-                     act)
-        ok, u, lo, hi, boxed, mode, change = out
+        work, nxt = self._work, self._next
+        ok, mode, change = _box()(q, a, C, d, self._joints, self._lower, self._upper, scale,
+                                  act, work, nxt)
         if not ok:
             check_action(action, shape)  # raises with the usual message
         status, solver_status = "ok", _SHORTCUTS[mode]
         if not (self.skip_inactive and mode < 2):  # act holds the step otherwise
-            res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, lo, hi)
+            u = work[0]
+            res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, work[1], work[2])
             solver_status = res.status
             if res.ok:
                 dq = res.x
@@ -120,13 +156,24 @@ class SafetyFilter(gym.ActionWrapper):
             diff = dq - u
             change = math.sqrt(diff @ diff)
             act[:] = np.minimum(np.maximum(dq / scale, -1.0), 1.0)
+            moved = q[self._joints] + act.astype(np.float64) * scale
+            nxt[self._joints] = np.minimum(np.maximum(moved, self._lower), self._upper)
         self.last_info = {"modified": change > 1e-6, "change": change,
                           "min_gamma": min_gamma, "status": status,
                           "solver_status": solver_status}
         return act
 
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if self._overlap:  # the first step's rows, while the agent picks its action
+            self._rows.start(self.env.unwrapped.posture())
+        return obs, info
+
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        act = self.action(action)
+        if self._overlap:  # the env moves the active joints by act * scale, clipped
+            self._rows.start(self._next)
+        obs, reward, terminated, truncated, info = self.env.step(act)
         info["filter"] = dict(self.last_info)
         return obs, reward, terminated, truncated, info
 
@@ -156,14 +203,18 @@ def _active_joints(joints, n: int) -> np.ndarray:
                          f"0..{n - 1}, got {arr.tolist()}")
     return arr.astype(np.int64)
 _BOX = None
+# The compiled helpers box calls are module globals, not closure cells (numba keys its
+# disk cache on a closure's contents: a closure over them compiled anew in every
+# process; see sca_gym.qp).
+_moved = _along = None
 
 
 def _box():
     """The filter's per-step work after Gamma's rows, compiled:
-    ``box(q, a, C, d, min_gamma, joints, lower, upper, scale, act) -> (ok, u, lo, hi,
-    boxed, mode, change)``: u the clipped action in rad, the step's box
-    ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)`` on the active joints, u projected on
-    it, and ``mode``:
+    ``box(q, a, C, d, joints, lower, upper, scale, act, work, nxt) -> (ok, mode,
+    change)``, with ``work`` (4, n) receiving u (the clipped action in rad), the step's
+    box ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)`` on the active joints and u
+    projected on it, and ``mode``:
 
     * 0: the projection satisfies every row ``C dq <= d``; it is the QP's optimum;
     * 1: it violates one row ``c dq <= e`` alone, and the QP restricted to that row and
@@ -172,8 +223,10 @@ def _box():
     * 2: the QP is needed (several rows violated, or the one-row solution violates
       another row or does not exist).
 
-    In modes 0 and 1 ``act`` receives the filtered action dq / s and ``change`` is
-    ``|dq - u|``; ok is False for a non-finite action. One call instead of some twenty
+    In modes 0 and 1 ``act`` receives the filtered action dq / s, ``change`` is
+    ``|dq - u|`` and ``nxt`` (29,) the posture the step leads to (q, with the active
+    joints moved by ``act * s`` and clipped to their limits, as the env moves them); ok
+    is False for a non-finite action. One call instead of some twenty
     numpy calls, which right after a physics step (cold caches) cost more than the
     arithmetic, and a QP solve only where one row cannot settle the step.
 
@@ -182,9 +235,18 @@ def _box():
     ``c x(l) <= e``; ``c x(l)`` is piecewise linear and non-increasing in l, with
     breakpoints where a coordinate reaches a bound, so l is found between two of
     them."""
-    global _BOX
+    global _BOX, _moved, _along
     if _BOX is None:
         import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def moved(q, act, joints, lower, upper, scale, nxt):  # pragma: no cover - compiled
+            """nxt[joints] = clip(q[joints] + act * scale, lower, upper)."""
+            for j in range(len(joints)):
+                v = q[joints[j]] + np.float64(act[j]) * scale
+                nxt[joints[j]] = min(max(v, lower[j]), upper[j])
+
+        _moved = moved
 
         @numba.njit(cache=True, nogil=True)
         def along(u, c, lo, hi, lam):  # pragma: no cover - compiled
@@ -194,14 +256,17 @@ def _box():
                 s += c[j] * min(max(u[j] - lam * c[j], lo[j]), hi[j])
             return s
 
+        _along = along
+
         @numba.njit(cache=True, nogil=True)
-        def box(q, a, C, d, min_gamma, joints, lower, upper, scale,
-                act):  # pragma: no cover - compiled
+        def box(q, a, C, d, joints, lower, upper, scale, act, work,
+                nxt):  # pragma: no cover - compiled
             n = len(joints)
-            u, lo, hi, boxed = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+            u, lo, hi, boxed = work[0], work[1], work[2], work[3]
             for j in range(n):
                 if not np.isfinite(a[j]):
-                    return False, u, lo, hi, boxed, 2, 0.0
+                    return False, 2, 0.0
+            nxt[:] = q
             change = 0.0
             for j in range(n):
                 qj = q[joints[j]]
@@ -219,9 +284,10 @@ def _box():
                 if s > d[i]:
                     row, violated = i, violated + 1
             if violated == 0:
-                return True, u, lo, hi, boxed, 0, np.sqrt(change)
+                _moved(q, act, joints, lower, upper, scale, nxt)
+                return True, 0, np.sqrt(change)
             if violated > 1:
-                return True, u, lo, hi, boxed, 2, 0.0
+                return True, 2, 0.0
             c, e = C[row], d[row]
             breaks = np.empty(2 * n)
             m = 0
@@ -232,15 +298,15 @@ def _box():
                             breaks[m] = t
                             m += 1
             breaks = np.sort(breaks[:m])
-            prev, g_prev, lam = 0.0, along(u, c, lo, hi, 0.0), -1.0
+            prev, g_prev, lam = 0.0, _along(u, c, lo, hi, 0.0), -1.0
             for k in range(m):
-                g = along(u, c, lo, hi, breaks[k])
+                g = _along(u, c, lo, hi, breaks[k])
                 if g <= e:  # linear between the two breakpoints
                     lam = prev + (g_prev - e) * (breaks[k] - prev) / (g_prev - g)
                     break
                 prev, g_prev = breaks[k], g
             if lam < 0.0:  # the box alone cannot satisfy the row
-                return True, u, lo, hi, boxed, 2, 0.0
+                return True, 2, 0.0
             x = np.empty(n)
             for j in range(n):
                 x[j] = min(max(u[j] - lam * c[j], lo[j]), hi[j])
@@ -250,12 +316,13 @@ def _box():
                     for j in range(n):
                         s += C[i, j] * x[j]
                     if s > d[i]:
-                        return True, u, lo, hi, boxed, 2, 0.0
+                        return True, 2, 0.0
             change = 0.0
             for j in range(n):
                 act[j] = min(max(x[j] / scale, -1.0), 1.0)
                 change += (x[j] - u[j]) ** 2
-            return True, u, lo, hi, boxed, 1, np.sqrt(change)
+            _moved(q, act, joints, lower, upper, scale, nxt)
+            return True, 1, np.sqrt(change)
 
         _BOX = box
     return _BOX

@@ -178,6 +178,37 @@ def test_the_closed_form_one_row_step_is_the_qp_solution(boundary):
     assert modes.get("solved", 0) >= 1, modes  # the QP serves the rest
 
 
+def test_overlapped_rows_are_the_next_postures_and_change_no_action(boundary):
+    """With overlap, the rows of the posture a filtered step leads to are computed on the
+    worker thread during the env's step: that posture is where the env goes (QP steps
+    and shortcuts alike), the worker serves the next step, and every observation is the
+    one the inline filter gives."""
+    runs = {}
+    for overlap in (True, False):
+        env = filt = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary,
+                                          overlap=overlap)
+        assert filt.overlap is overlap
+        env.reset(seed=3)
+        _put(env.unwrapped, "hands_crossed")  # QP steps as well as skipped ones
+        rng = np.random.default_rng(3)
+        obs, statuses = [], set()
+        for _ in range(60):
+            o, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 17))
+            obs.append(o)
+            statuses.add(info["filter"]["solver_status"])
+            assert np.array_equal(filt._next, env.unwrapped.posture())
+            if terminated or truncated:
+                env.reset()
+        runs[overlap] = np.array(obs), filt.rows.worker_jobs, statuses
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    assert len(runs[True][2]) > 1  # shortcuts and QP steps
+    assert runs[False][1] == 0 and runs[True][1] > 0  # the worker evaluated started rows
+    env = gym.make("sca_gym/ICubReachSafe-v0", overlap=False)  # a kwarg of the safe envs
+    while not isinstance(env, sca_gym.SafetyFilter):
+        env = env.env
+    assert not env.overlap
+
+
 def test_compiled_filter_step_matches_the_numpy_path(robot):
     """The default filter evaluates Gamma inside its compiled step (float32 kernel); a
     numpy-backend Boundary goes through the same terms from Python. Same actions."""

@@ -43,6 +43,7 @@ typedef struct {
     void *q, *gamma, *grad; /* the job: q, Gamma and gradient in the weights' dtype */
     double *C, *d;
     int status, has_job, registered;
+    long worker_jobs; /* jobs the worker computed (written by it before DONE) */
     atomic_int state;
     atomic_long ticket; /* the job's place in the worker's postings */
 } RowsObject;
@@ -132,6 +133,7 @@ static void *rows_worker(void *arg) {
             pthread_mutex_unlock(&worker_lock);
             if (job != NULL) { /* RUNNING: its owner waits for DONE before freeing it */
                 rows_compute(job);
+                job->worker_jobs++;
                 atomic_store(&job->state, DONE);
                 since = now_ns();
                 naps = 0;
@@ -408,6 +410,12 @@ static PyMethodDef rows_methods[] = {
      "result when q is the started posture"},
     {NULL, NULL, 0, NULL}};
 
+static PyObject *rows_worker_jobs(RowsObject *r, void *closure) {
+    (void)closure;
+    while (atomic_load(&r->state) == RUNNING) cpu_relax(); /* it counts before DONE */
+    return PyLong_FromLong(r->worker_jobs);
+}
+
 static PyObject *rows_min_gamma(RowsObject *r, void *closure) {
     (void)closure;
     return PyFloat_FromDouble(r->min_gamma);
@@ -415,6 +423,8 @@ static PyObject *rows_min_gamma(RowsObject *r, void *closure) {
 
 static PyGetSetDef rows_getset[] = {
     {"threaded", (getter)rows_threaded, NULL, "whether jobs run on the worker thread", NULL},
+    {"worker_jobs", (getter)rows_worker_jobs, NULL,
+     "how many started jobs the worker thread computed", NULL},
     {"min_gamma", (getter)rows_min_gamma, NULL,
      "the smallest Gamma of the posture the last rows() returned (NaN before any)", NULL},
     {NULL, NULL, NULL, NULL, NULL}};

@@ -288,7 +288,8 @@ class Boundary:
              threaded: bool = False) -> GammaRows:
         """The constraint rows of eq. (6) for the steps of ``columns`` (default: all 29
         joints; -1 for a zero column), kept above ``margin``: a :class:`GammaRows`, which
-        returns ``(C, d)`` at each posture from the fastest kernel there is."""
+        returns ``(C, d)`` at each posture from the fastest kernel there is (``threaded``:
+        see :class:`GammaRows`)."""
         cols = np.arange(self.robot.n_joints) if columns is None else columns
         return GammaRows(self.packed, self._single.single, self.dtype, self.robot.n_joints,
                          cols, margin, floor, threaded)

@@ -42,7 +42,8 @@ class GammaRows:
         margin: keep Gamma >= margin instead of >= 0.
         floor: lower clip of ``d`` (see :mod:`sca_gym.constraints`).
         threaded: evaluate a :meth:`start` ed posture on the native worker thread (the
-            IK overlaps it with its task terms); the native kernel only.
+            IK overlaps it with its task terms, the safety filter with the env's step);
+            the native kernel only.
 
     Call it with q (29,) radians, finite; the caller validates the shape (the
     hot loops that use it do so once). Returns ``(C (10, n), d (10,))``, float64.
@@ -84,6 +85,11 @@ class GammaRows:
     def threaded(self) -> bool:
         """Whether :meth:`start` ed postures are evaluated on the native worker thread."""
         return self._native is not None and self._native.threaded
+
+    @property
+    def worker_jobs(self) -> int:
+        """How many :meth:`start` ed postures the worker thread evaluated (0 unthreaded)."""
+        return 0 if self._native is None else self._native.worker_jobs
 
     def start(self, q: np.ndarray) -> None:
         """Begin evaluating q (on the worker thread when threaded); the next call with
