@@ -3,6 +3,7 @@
     python examples/train.py --algo ppo --env sca_gym/ICubReachSafe-v0 \\
         --timesteps 200000 --n-envs 2 --seed 0 --out runs/ppo_safe
     python examples/train.py --algo sac --env sca_gym/ICubReachGoal-v0 --out runs/sac_her
+    python examples/train.py --env sca_gym/ICubReachSafe-v0 --evaluate runs/ppo_safe/model.zip
 
 Shows SB3's progress bar; every ``--eval-freq`` steps it evaluates the deterministic
 policy on ``--eval-episodes`` seeded episodes and logs ``eval/success_rate``,
@@ -13,7 +14,9 @@ envs (dict observations) train SAC with hindsight experience replay.
 
 Writes into ``--out``: ``model.zip``, ``progress.csv``, ``curve.json`` (the evaluations
 against steps: the learning curve) and ``eval.json`` (the final evaluation, and a random
-policy's for comparison).
+policy's for comparison). ``--evaluate MODEL`` trains nothing: it evaluates a saved
+model on ``--env`` (the same seeded episodes) and writes ``eval-<env>.json`` beside it,
+e.g. a policy trained behind one set of boundary models, behind the shipped ones.
 """
 
 from __future__ import annotations
@@ -111,6 +114,23 @@ def make_model(algo: str, env, seed: int):
                **kwargs)
 
 
+def evaluate_saved(path: str, algo: str, env_id: str, episodes: int) -> dict:
+    """Evaluate a saved model on ``env_id``; written to ``eval-<env>.json`` beside it."""
+    from stable_baselines3 import PPO, SAC
+
+    if not os.path.isfile(path):
+        raise SystemExit(f"no saved model at {path}")
+    model = (PPO if algo == "ppo" else SAC).load(path, device="cpu")
+    report = {"model": path, "env": env_id, "algo": algo,
+              "eval": evaluate(model, env_id, episodes)}
+    out = os.path.join(os.path.dirname(path) or ".",
+                       f"eval-{env_id.split('/')[-1]}.json")
+    with open(out, "w") as fh:
+        json.dump(report, fh, indent=2)
+    print(json.dumps(report, indent=2))
+    return report
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -125,7 +145,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--eval-episodes", type=int, default=20, help="episodes per evaluation")
     parser.add_argument("--out", default="runs/train", help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--evaluate", metavar="MODEL",
+                        help="evaluate this saved model.zip on --env instead of training")
     args = parser.parse_args(argv)
+    if args.evaluate:
+        return evaluate_saved(args.evaluate, args.algo, args.env, args.eval_episodes)
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv

@@ -320,6 +320,10 @@ def test_the_training_example_logs_evaluations_and_saves_the_model(tmp_path):
     header = (tmp_path / "progress.csv").read_text().splitlines()[0]
     assert "eval/success_rate" in header and "eval/cost_steps" in header
     assert report["n_envs"] == 2
+    again = train["main"](["--algo", "sac", "--env", "sca_gym/ICubReachSafe-v0",
+                           "--eval-episodes", "1", "--evaluate", str(tmp_path / "model.zip")])
+    assert again["eval"] == {k: v for k, v in report["eval"].items() if k != "timesteps"}
+    assert (tmp_path / "eval-ICubReachSafe-v0.json").exists()
 
 
 def test_the_filters_margin_is_the_one_its_rows_keep(boundary):
