@@ -34,12 +34,15 @@ The wrapped env must expose, on ``env.unwrapped``, ``posture()`` (29,) rad,
 the sca-gym envs do.
 
 ``info["filter"]``: ``modified`` (the action changed by more than 1e-6), ``change``
-(|dq - u|, rad), ``min_gamma`` (before the step), ``status`` ("ok", "fallback").
+(|dq - u|, rad), ``min_gamma`` (before the step), ``status`` ("ok", "fallback"),
+``solver_status`` (the shortcut taken or the QP's status) and ``seconds`` (the filter's
+own time this step).
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -122,6 +125,7 @@ class SafetyFilter(gym.ActionWrapper):
         return self._rows
 
     def action(self, action):
+        start = time.perf_counter()
         shape = self.action_space.shape
         a = action
         if type(a) is not np.ndarray or a.shape != shape or a.dtype.char not in "fd":
@@ -160,7 +164,8 @@ class SafetyFilter(gym.ActionWrapper):
             nxt[self._joints] = np.minimum(np.maximum(moved, self._lower), self._upper)
         self.last_info = {"modified": change > 1e-6, "change": change,
                           "min_gamma": min_gamma, "status": status,
-                          "solver_status": solver_status}
+                          "solver_status": solver_status,
+                          "seconds": time.perf_counter() - start}
         return act
 
     def reset(self, **kwargs):
@@ -170,9 +175,11 @@ class SafetyFilter(gym.ActionWrapper):
         return obs, info
 
     def step(self, action):
+        start = time.perf_counter()
         act = self.action(action)
         if self._overlap:  # the env moves the active joints by act * scale, clipped
             self._rows.start(self._next)
+            self.last_info["seconds"] = time.perf_counter() - start
         obs, reward, terminated, truncated, info = self.env.step(act)
         info["filter"] = dict(self.last_info)
         return obs, reward, terminated, truncated, info

@@ -108,6 +108,10 @@ def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
         assert row["filtered"]["episodes"] == row["unfiltered"]["episodes"] == 2
         assert row["steps_per_s_ratio"] == pytest.approx(
             row["filtered"]["steps_per_s"] / row["unfiltered"]["steps_per_s"])
+        if row["overlap"]:  # the default filter, and the same filter without the overlap
+            # with the same actions, so the same collisions
+            assert (row["filtered, no overlap"]["collision_steps_per_episode"]
+                    == row["filtered"]["collision_steps_per_episode"])
         held = row["constant_action"]
         # (episodes end at success, so the step counts may differ)
         assert held["filtered"]["episodes"] == held["unfiltered"]["episodes"] == 2

@@ -7,8 +7,11 @@ for a policy that holds one random action per episode, which drives the joints t
 limits as trained deterministic policies do (its collision figures). Per run:
 self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
 episodes with any collision, filter fallbacks, env steps per second. The filter's own
-time per step is measured for every QP back end on the same postures and actions
-(``timing_episodes`` episodes each). Outputs: table, JSON, PNG.
+time per step (``info["filter"]["seconds"]``) is measured for every QP back end on the
+same postures and actions (``timing_episodes`` episodes each). The filtered episodes
+step the filter wrapper, as users do, so the default filter computes each next
+posture's rows during the env's step (``SafetyFilter(overlap=...)``). Outputs: table,
+JSON, PNG.
 """
 
 from __future__ import annotations
@@ -39,13 +42,12 @@ def _episode(env, seed: int, filt: SafetyFilter | None, constant: bool = False) 
     while not done:
         action = held if constant else rng.uniform(-1.0, 1.0, env.action_space.shape
                                                    ).astype(np.float32)
+        # filtered: through the wrapper's step, as users step it (the overlap included)
+        _, _, terminated, truncated, info = (filt or env).step(action)
         if filt is not None:
-            t = time.perf_counter()
-            action = filt.action(action)
-            filter_s.append(time.perf_counter() - t)
-            fallbacks += filt.last_info["status"] != "ok"
-            modified += filt.last_info["modified"]
-        _, _, terminated, truncated, info = env.step(action)
+            filter_s.append(info["filter"]["seconds"])
+            fallbacks += info["filter"]["status"] != "ok"
+            modified += info["filter"]["modified"]
         cost += info["cost"] > 0
         steps += 1
         done = terminated or truncated
@@ -73,20 +75,20 @@ def _episodes(env, episodes: int, seed: int, filt: SafetyFilter | None) -> dict:
                     filt is not None)
 
 
-def _paired(env, episodes: int, seed: int, filt: SafetyFilter, progress: bool,
-            constant: bool = False) -> dict:
-    """The same seeded episodes unfiltered and filtered, alternating, so that a drift
-    of the machine's speed falls on both runs alike; one untimed episode of each first
-    (PyBullet's caches, the compiled kernels' loading)."""
-    for warm_up in (None, filt):
+def _paired(env, episodes: int, seed: int, filters: dict[str, SafetyFilter | None],
+            progress: bool, constant: bool = False) -> dict:
+    """The same seeded episodes unfiltered and behind each filter (name: filter, None
+    for unfiltered), alternating, so that a drift of the machine's speed falls on every
+    run alike; one untimed episode of each first (PyBullet's caches, the compiled
+    kernels' loading)."""
+    for warm_up in filters.values():
         _episode(env, seed + episodes, warm_up)
-    runs: dict[str, list] = {"unfiltered": [], "filtered": []}
+    runs: dict[str, list] = {name: [] for name in filters}
     for ep in tqdm(range(episodes), desc="episodes", unit="episode", disable=not progress,
                    leave=False):
-        runs["unfiltered"].append(_episode(env, seed + ep, None, constant))
-        runs["filtered"].append(_episode(env, seed + ep, filt, constant))
-    return {"unfiltered": _summary(runs["unfiltered"], False),
-            "filtered": _summary(runs["filtered"], True)}
+        for name, filt in filters.items():
+            runs[name].append(_episode(env, seed + ep, filt, constant))
+    return {name: _summary(runs[name], filt is not None) for name, filt in filters.items()}
 
 
 def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
@@ -103,19 +105,29 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
         env = gym.make(env_id).unwrapped  # TimeLimit re-added below, same for both runs
         env = gym.wrappers.TimeLimit(env, gym.spec(env_id).max_episode_steps)
         filt = SafetyFilter(env, boundary, solver="daqp", margin=margin)
-        row = _paired(env, episodes, seed, filt, progress)
+        inline = SafetyFilter(env, boundary, solver="daqp", margin=margin, overlap=False)
+        runs = {"unfiltered": None, "filtered": filt}
+        if filt.overlap:  # what computing the rows during the env's step takes off
+            runs["filtered, no overlap"] = inline
+        row = _paired(env, episodes, seed, runs, progress)
+        row["overlap"] = filt.overlap
         row["steps_per_s_ratio"] = (row["filtered"]["steps_per_s"]
                                     / row["unfiltered"]["steps_per_s"])
+        if filt.overlap:
+            row["steps_per_s_ratio_no_overlap"] = (row["filtered, no overlap"]["steps_per_s"]
+                                                   / row["unfiltered"]["steps_per_s"])
         row["filter_ms"] = {"default": row["filtered"]["filter_median_ms"]}
         for name in SOLVERS:  # every step through the QP, to compare the back ends
             other = SafetyFilter(env, boundary, solver=name, margin=margin,
-                                 skip_inactive=False)
+                                 skip_inactive=False, overlap=False)
             row["filter_ms"][f"{name} QP"] = _episodes(env, timing_episodes, seed,
                                                        other)["filter_median_ms"]
         row["collision_step_ratio"] = _ratio(row)
         # a policy that holds one action drives the joints to their limits, as trained
         # deterministic policies do: the corners of the joint box (collisions only)
-        row["constant_action"] = _paired(env, episodes, seed, filt, progress, constant=True)
+        row["constant_action"] = _paired(env, episodes, seed,
+                                         {"unfiltered": None, "filtered": filt}, progress,
+                                         constant=True)
         row["constant_action"]["collision_step_ratio"] = _ratio(row["constant_action"])
         report["envs"][env_id] = row
         env.close()
@@ -147,6 +159,11 @@ def print_table(report: dict) -> None:
         print(f"{'':<32}steps/s filtered / unfiltered: "
               f"{100 * row['steps_per_s_ratio']:.1f} % (episodes alternating); the "
               f"filter's mean step {row['filtered']['filter_mean_ms']:.3f} ms")
+        if "filtered, no overlap" in row:
+            r = row["filtered, no overlap"]
+            print(f"{'':<32}without the overlap: {r['steps_per_s']:.0f} steps/s "
+                  f"({100 * row['steps_per_s_ratio_no_overlap']:.1f} %), the filter's "
+                  f"median step {r['filter_median_ms']:.3f} ms")
         c = row["constant_action"]
         ratio = c["collision_step_ratio"]
         print(f"{'':<32}constant-action policy: collision steps per episode "
