@@ -1,6 +1,7 @@
 """Learning Gamma (paper Section IV-C): the network, metrics, training, model cards."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -239,6 +240,23 @@ def test_a_study_variant_is_judged_by_bucket_and_resumes(data, tmp_path, monkeyp
     assert "| 4 | tiny | exact | 0k |" in study_table(str(tmp_path))
     with pytest.raises(ValueError, match="fewer than"):
         run_variant(Variant("big", 4, data[0], records=10**6), str(tmp_path))
+
+
+def test_a_recipe_sets_training_options_per_submodel(tmp_path):
+    # options_of overrides any option for one submodel, its folder included
+    from sca_gym.learning.recipe import Recipe
+
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps({
+        "train": {"size": 300, "seed": 0, "at_limits": 0.25, "folder": "train-at-limits",
+                  "size_of": {"1": 600},
+                  "options_of": {"1": {"at_limits": 0.0, "folder": "train"}}},
+        "tests": {}, "sets": {}}))
+    recipe = Recipe.read(str(path))
+    assert recipe.train_options(1) == {"size": 600, "seed": 0, "at_limits": 0.0}
+    assert recipe.train_options(4) == {"size": 300, "seed": 0, "at_limits": 0.25}
+    assert recipe.train_folder("data", 1) == os.path.join("data", "train", "sm01")
+    assert recipe.train_folder("data", 4) == os.path.join("data", "train-at-limits", "sm04")
 
 
 def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, capsys):

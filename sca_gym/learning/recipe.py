@@ -27,8 +27,10 @@ RECIPE = "recipe.json"
 class Recipe:
     """A parsed ``recipe.json`` (see the shipped one for every field)."""
 
-    train: dict  #: dataset options of the training sets; "size_of": {submodel: size},
-    #: "folder": where under DATA_ROOT they go (default "train")
+    #: dataset options of the training sets; "folder": where under DATA_ROOT they go
+    #: (default "train"); "size_of": {submodel: size}; "options_of": {submodel: {option:
+    #: value}}, any of them (the folder included) for that submodel alone
+    train: dict
     tests: dict  #: kind -> dataset options of a held-out set
     sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
     geometry: str = "exact"
@@ -48,14 +50,21 @@ class Recipe:
                    raw.get("torch_threads"))
 
     def train_options(self, number: int) -> dict:
-        opts = {k: v for k, v in self.train.items() if k not in ("size_of", "folder")}
-        opts["size"] = int(self.train.get("size_of", {}).get(str(number), opts["size"]))
+        opts = {k: v for k, v in self._train_of(number).items() if k != "folder"}
+        opts["size"] = int(opts["size"])
+        return opts
+
+    def _train_of(self, number: int) -> dict:
+        opts = {k: v for k, v in self.train.items() if k not in ("size_of", "options_of")}
+        if str(number) in self.train.get("size_of", {}):
+            opts["size"] = self.train["size_of"][str(number)]
+        opts.update(self.train.get("options_of", {}).get(str(number), {}))
         return opts
 
     def train_folder(self, data_root: str, number: int) -> str:
         """The training set's folder: ``DATA_ROOT/<folder>[-<geometry>]/smNN``."""
         suffix = "" if self.geometry == "exact" else f"-{self.geometry}"
-        return os.path.join(data_root, self.train.get("folder", "train") + suffix,
+        return os.path.join(data_root, self._train_of(number).get("folder", "train") + suffix,
                             f"sm{number:02d}")
 
     def hidden(self, name: str, number: int) -> tuple[int, ...]:
