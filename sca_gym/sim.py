@@ -128,13 +128,15 @@ class ICubSim:
 
     # -- self-contact --------------------------------------------------------------------
     def self_contacts(self) -> list[tuple[str, str]]:
-        """Pairs of non-adjacent links in contact at the current posture (sorted names)."""
+        """Pairs of non-adjacent links in contact at the current posture (sorted names):
+        touching or penetrating. PyBullet also reports points a few mm apart (within its
+        contact threshold, with a positive contactDistance); those are not contacts."""
         pybullet.performCollisionDetection(physicsClientId=self.client)
         points = pybullet.getContactPoints(self.body, self.body, physicsClientId=self.client)
         found = set()
         for p in points:
             a, b = sorted((p[3], p[4]))
-            if a != b and (a, b) not in self._adjacent:
+            if p[8] <= 0.0 and a != b and (a, b) not in self._adjacent:
                 found.add(tuple(sorted((self.link_names[a], self.link_names[b]))))
         return sorted(found)
 

@@ -343,6 +343,8 @@ def test_the_filters_margin_is_the_one_its_rows_keep(boundary):
 def test_self_contacts_are_the_non_adjacent_ones_of_an_unfiltered_query(robot):
     # The sim filters adjacent pairs out of PyBullet's broad phase (to skip their
     # narrow phase); a client without that filter finds the same non-adjacent contacts.
+    # Points PyBullet reports apart (contactDistance > 0, within its contact threshold)
+    # are not contacts.
     import pybullet
 
     from sca_gym.sim import ICubSim
@@ -353,7 +355,7 @@ def test_self_contacts_are_the_non_adjacent_ones_of_an_unfiltered_query(robot):
                              flags=pybullet.URDF_MERGE_FIXED_LINKS
                              | pybullet.URDF_USE_SELF_COLLISION, physicsClientId=raw)
     rng = np.random.default_rng(5)
-    touching = 0
+    touching = apart = 0
     try:
         for _ in range(60):
             q = robot.lower + rng.random(robot.n_joints) * (robot.upper - robot.lower)
@@ -361,8 +363,10 @@ def test_self_contacts_are_the_non_adjacent_ones_of_an_unfiltered_query(robot):
             for j, v in zip(sim.joints, q, strict=True):
                 pybullet.resetJointState(body, int(j), float(v), physicsClientId=raw)
             pybullet.performCollisionDetection(physicsClientId=raw)
-            pairs = {tuple(sorted((p[3], p[4]))) for p in pybullet.getContactPoints(
-                body, body, physicsClientId=raw)}
+            points = pybullet.getContactPoints(body, body, physicsClientId=raw)
+            pairs = {tuple(sorted((p[3], p[4]))) for p in points if p[8] <= 0.0}
+            apart += any(p[8] > 0.0 and p[3] != p[4]
+                         and tuple(sorted((p[3], p[4]))) not in sim._adjacent for p in points)
             expected = sorted({tuple(sorted((sim.link_names[a], sim.link_names[b])))
                                for a, b in pairs if a != b and (a, b) not in sim._adjacent})
             assert sim.self_contacts() == expected
@@ -371,3 +375,4 @@ def test_self_contacts_are_the_non_adjacent_ones_of_an_unfiltered_query(robot):
         pybullet.disconnect(raw)
         sim.close()
     assert touching >= 5  # the postures exercise contacts, not only free space
+    assert apart >= 1  # and points PyBullet reports apart
