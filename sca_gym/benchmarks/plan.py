@@ -103,6 +103,11 @@ def _run_config(problem, validity, planners, query, runs, time_limit, guided, se
     return bench, records
 
 
+# OMPL's BIT* renames itself kBITstar at setup when it uses k-nearest neighbours (its
+# default): one row per configured planner, as for the queries refused before setup
+_RENAMED = {"kBITstar": "BITstar"}
+
+
 def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         mesh_time_limit: float = 30.0, queries: str | None = None, names=None,
         seed: int = 0, resolution: float = 0.01, out_dir: str = "results/bench/plan",
@@ -170,6 +175,7 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         _add_ompl_times(records, read_log(log))
         done[key] = []
         for rec in records:
+            rec["planner"] = _RENAMED.get(rec["planner"], rec["planner"])
             path = rec.pop("path")
             rec.update(query=query["name"], preset=query["preset"], config=config, refused=False,
                        length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
