@@ -34,9 +34,10 @@ The wrapped env must expose, on ``env.unwrapped``, ``posture()`` (29,) rad,
 the sca-gym envs do.
 
 ``info["filter"]``: ``modified`` (the action changed by more than 1e-6), ``change``
-(|dq - u|, rad), ``min_gamma`` (before the step), ``status`` ("ok", "fallback"),
-``solver_status`` (the shortcut taken or the QP's status) and ``seconds`` (the filter's
-own time this step).
+(|dq - u|, rad), ``min_gamma`` (before the step), ``status`` ("ok", "fallback") and
+``solver_status`` (the shortcut taken or the QP's status). ``last_info`` holds the same
+and ``seconds``, the filter's own time this step (kept out of ``info``, which
+Gymnasium's checker requires to be the same for the same seed and actions).
 """
 
 from __future__ import annotations
@@ -181,7 +182,7 @@ class SafetyFilter(gym.ActionWrapper):
             self._rows.start(self._next)
             self.last_info["seconds"] = time.perf_counter() - start
         obs, reward, terminated, truncated, info = self.env.step(act)
-        info["filter"] = dict(self.last_info)
+        info["filter"] = {k: v for k, v in self.last_info.items() if k != "seconds"}
         return obs, reward, terminated, truncated, info
 
 

@@ -7,7 +7,7 @@ for a policy that holds one random action per episode, which drives the joints t
 limits as trained deterministic policies do (its collision figures). Per run:
 self-collision steps per episode (PyBullet contacts, ``info["cost"]``), share of
 episodes with any collision, filter fallbacks, env steps per second. The filter's own
-time per step (``info["filter"]["seconds"]``) is measured for every QP back end on the
+time per step (``SafetyFilter.last_info["seconds"]``) is measured for every QP back end on the
 same postures and actions (``timing_episodes`` episodes each). The filtered episodes
 step the filter wrapper, as users do, so the default filter computes each next
 posture's rows during the env's step (``SafetyFilter(overlap=...)``). Outputs: table,
@@ -43,9 +43,9 @@ def _episode(env, seed: int, filt: SafetyFilter | None, constant: bool = False) 
         action = held if constant else rng.uniform(-1.0, 1.0, env.action_space.shape
                                                    ).astype(np.float32)
         # filtered: through the wrapper's step, as users step it (the overlap included)
-        _, _, terminated, truncated, info = (filt or env).step(action)
+        _, _, terminated, truncated, info = (env if filt is None else filt).step(action)
         if filt is not None:
-            filter_s.append(info["filter"]["seconds"])
+            filter_s.append(filt.last_info["seconds"])
             fallbacks += info["filter"]["status"] != "ok"
             modified += info["filter"]["modified"]
         cost += info["cost"] > 0
