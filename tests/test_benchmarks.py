@@ -149,9 +149,11 @@ def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
                             "plannerConfigs ON runs.plannerid = plannerConfigs.id"))
     logged = read_log(str(log))
     learned = [r for r in report["runs_detail"] if r["config"] == "learned"]
-    for rec in learned:
-        assert rec["solve_time"] == logged[rec["planner"]][0]["time"]
-        assert rec["simplification_time"] == logged[rec["planner"]][0]["simplification time"]
+    for rec in learned:  # (OMPL's BIT* logs itself as kBITstar; one row per planner here)
+        assert rec["solve_time"] == logged[rec["ompl_planner"]][0]["time"]
+        assert (rec["simplification_time"]
+                == logged[rec["ompl_planner"]][0]["simplification time"])
+    assert "learned/BITstar" in report["summary"] and "kBITstar" in logged
     assert arena["geometric_RRTConnect"] == pytest.approx(
         next(r["solve_time"] for r in learned if r["planner"] == "RRTConnect"))
     s = report["summary"]["learned/RRTConnect"]

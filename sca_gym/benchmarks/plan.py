@@ -175,6 +175,7 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         _add_ompl_times(records, read_log(log))
         done[key] = []
         for rec in records:
+            rec["ompl_planner"] = rec["planner"]  # the name in the OMPL log
             rec["planner"] = _RENAMED.get(rec["planner"], rec["planner"])
             path = rec.pop("path")
             rec.update(query=query["name"], preset=query["preset"], config=config, refused=False,
