@@ -8,8 +8,9 @@ Spaces (float32):
 
 ``render()`` draws the robot (links in contact red) and a green sphere at each target.
 
-Each step reports ``info["cost"] = 1.0`` when PyBullet finds a self-contact between
-non-adjacent links (Safety-Gymnasium convention; independent of the learned model),
+Each step reports ``info["cost"] = 1.0`` when PyBullet finds a self-contact (touching or
+penetrating) between non-adjacent links (Safety-Gymnasium convention; independent of the
+learned model),
 ``info["collided_links"]``, ``info["distance"]`` and ``info["is_success"]``.
 """
 
