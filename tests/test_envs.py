@@ -203,10 +203,12 @@ def test_overlapped_rows_are_the_next_postures_and_change_no_action(boundary):
     assert len(runs[True][2]) > 1  # shortcuts and QP steps
     assert runs[False][1] == 0  # (whether the worker picks a job up in time depends on the
     # machine's load; the caller computes any it has not, so nothing here waits on it)
-    env = gym.make("sca_gym/ICubReachSafe-v0", overlap=False)  # a kwarg of the safe envs
+    # kwargs of the safe envs, a Boundary object among them (gym.make deep-copies its spec)
+    env = gym.make("sca_gym/ICubReachSafe-v0", boundary=boundary, overlap=False)
+    assert env.spec is not None
     while not isinstance(env, sca_gym.SafetyFilter):
         env = env.env
-    assert not env.overlap
+    assert not env.overlap and env.boundary is boundary
 
 
 def test_compiled_filter_step_matches_the_numpy_path(robot):

@@ -294,6 +294,12 @@ class Boundary:
         return GammaRows(self.packed, self._single.single, self.dtype, self.robot.n_joints,
                          cols, margin, floor, threaded)
 
+    def __deepcopy__(self, memo) -> Boundary:
+        """The same Boundary: it is read-only once made (its networks never change; its
+        scratch buffers are per thread), so copies share it. Gymnasium deep-copies an
+        env's spec, whose kwargs hold the boundary given to ``gym.make``."""
+        return self
+
     def min_gamma(self, q):
         """The smallest Gamma over the submodels, a float or (N,)."""
         g = self.gamma(q)
