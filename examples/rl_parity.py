@@ -58,8 +58,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def run(job: tuple[str, int]) -> int:
         env, seed = job
-        os.makedirs(run_dir(args.root, env, seed), exist_ok=True)
-        log = os.path.join(run_dir(args.root, env, seed), "train.log")
+        folder = run_dir(args.root, env, seed)
+        os.makedirs(folder, exist_ok=True)
+        log = os.path.join(folder, "train.log")
         print(f"training {env} seed {seed} (log: {log})", flush=True)
         with open(log, "w") as fh:
             return subprocess.run(train_command(env, seed, args), stdout=fh,

@@ -161,8 +161,7 @@ class SafetyFilter(gym.ActionWrapper):
             diff = dq - u
             change = math.sqrt(diff @ diff)
             act[:] = np.minimum(np.maximum(dq / scale, -1.0), 1.0)
-            moved = q[self._joints] + act.astype(np.float64) * scale
-            nxt[self._joints] = np.minimum(np.maximum(moved, self._lower), self._upper)
+            _moved(q, act, self._joints, self._lower, self._upper, scale, nxt)  # as box does
         self.last_info = {"modified": change > 1e-6, "change": change,
                           "min_gamma": min_gamma, "status": status,
                           "solver_status": solver_status,

@@ -105,10 +105,10 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
         env = gym.make(env_id).unwrapped  # TimeLimit re-added below, same for both runs
         env = gym.wrappers.TimeLimit(env, gym.spec(env_id).max_episode_steps)
         filt = SafetyFilter(env, boundary, solver="daqp", margin=margin)
-        inline = SafetyFilter(env, boundary, solver="daqp", margin=margin, overlap=False)
         runs = {"unfiltered": None, "filtered": filt}
         if filt.overlap:  # what computing the rows during the env's step takes off
-            runs["filtered, no overlap"] = inline
+            runs["filtered, no overlap"] = SafetyFilter(env, boundary, solver="daqp",
+                                                        margin=margin, overlap=False)
         row = _paired(env, episodes, seed, runs, progress)
         row["overlap"] = filt.overlap
         row["steps_per_s_ratio"] = (row["filtered"]["steps_per_s"]
