@@ -9,13 +9,13 @@ from .goal import ICubReachGoalEnv
 
 
 def _filter_kwargs(kwargs: dict) -> dict:
-    return {k: kwargs.pop(k) for k in ("boundary", "solver", "margin", "overlap")
+    return {k: kwargs.pop(k) for k in ("boundary", "solver", "margin", "overlap", "penalty")
             if k in kwargs}
 
 
 def make_reach_safe(**kwargs) -> SafetyFilter:
     """``ICubReachEnv(**kwargs)`` behind the filter (``boundary``, ``solver``, ``margin``,
-    ``overlap`` go to the filter)."""
+    ``overlap``, ``penalty`` go to the filter)."""
     filt = _filter_kwargs(kwargs)
     return SafetyFilter(ICubReachEnv(**kwargs), **filt)
 

@@ -2,6 +2,8 @@
 
     python examples/rl_parity.py --algo ppo --timesteps 200000 --seeds 0 1 2 \\
         --jobs 2 --root results/rl/ppo
+    python examples/rl_parity.py --filtered-kwargs '{"boundary": "3cm", "penalty": 0.1}' \\
+        --baseline results/rl/ppo --jobs 2 --root results/rl/ppo-3cm-penalty
 
 Runs ``examples/train.py`` for every (env, seed) whose ``ROOT/ENV/seedK/eval.json`` is
 missing (finished runs are kept, so an interrupted study resumes; a run cut short
@@ -10,13 +12,17 @@ curves (success and collision steps per episode against steps, mean and min-max 
 seeds) to ``ROOT/curves.png``, writes them with the parity verdict to
 ``ROOT/curves.json`` (``sca-gym plot curves ROOT --compare ...``) and prints it: the
 filtered env's final success is to be at least the unfiltered one's minus 0.05, with
-50x fewer collision steps.
+50x fewer collision steps. ``--filtered-kwargs`` (JSON) go to the filtered env's
+``gym.make`` (a variant of the filter); ``--baseline ROOT`` takes the unfiltered runs
+from another study's root instead of training them again (copied in).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -32,10 +38,14 @@ def run_dir(root: str, env: str, seed: int) -> str:
 
 
 def train_command(env: str, seed: int, args: argparse.Namespace) -> list[str]:
-    return [sys.executable, TRAIN, "--algo", args.algo, "--env", f"sca_gym/{env}",
-            "--timesteps", str(args.timesteps), "--seed", str(seed),
-            "--eval-freq", str(args.eval_freq), "--eval-episodes", str(args.eval_episodes),
-            "--out", run_dir(args.root, env, seed), "--no-progress"]
+    command = [sys.executable, TRAIN, "--algo", args.algo, "--env", f"sca_gym/{env}",
+               "--timesteps", str(args.timesteps), "--seed", str(seed),
+               "--eval-freq", str(args.eval_freq), "--eval-episodes",
+               str(args.eval_episodes), "--out", run_dir(args.root, env, seed),
+               "--no-progress"]
+    if env == args.envs[1] and args.filtered_kwargs:
+        command += ["--env-kwargs", json.dumps(args.filtered_kwargs)]
+    return command
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,7 +60,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time")
     parser.add_argument("--root", default="results/rl/ppo", help="output folder")
+    parser.add_argument("--filtered-kwargs", type=json.loads, default={}, metavar="JSON",
+                        help="gym.make keyword arguments of the filtered env")
+    parser.add_argument("--baseline", metavar="ROOT",
+                        help="copy the unfiltered env's finished runs from this root")
     args = parser.parse_args(argv)
+    if args.baseline:
+        for seed in args.seeds:
+            src, dst = (run_dir(r, args.envs[0], seed) for r in (args.baseline, args.root))
+            if os.path.exists(os.path.join(src, "eval.json")) and not os.path.exists(dst):
+                shutil.copytree(src, dst)
     # alternate the envs, so that a study cut short holds both at the same seeds
     todo = [(env, seed) for seed in args.seeds for env in args.envs
             if not os.path.exists(os.path.join(run_dir(args.root, env, seed), "eval.json"))]

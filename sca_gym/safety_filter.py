@@ -17,7 +17,9 @@ violates one row alone, the QP of that row and the box is solved in closed form,
 is the whole QP's optimum when it satisfies the other rows (most QP steps). The joints
 outside J are not moved by the env, so their gradient columns drop out. If the QP fails
 or is infeasible, the filter stops the robot (dq = 0, safe from a free posture) and
-says so.
+says so. A submodel none of whose joints is active (the legs against each other, in the
+reaching envs) is constant under every action: its row is left out, or a posture inside
+its boundary would make every step infeasible and freeze the robot.
 
 With ``overlap`` the rows of the posture a step leads to are computed on the native
 kernel's worker thread while the env steps (the env's contacts and observation take
@@ -34,10 +36,13 @@ The wrapped env must expose, on ``env.unwrapped``, ``posture()`` (29,) rad,
 the sca-gym envs do.
 
 ``info["filter"]``: ``modified`` (the action changed by more than 1e-6), ``change``
-(|dq - u|, rad), ``min_gamma`` (before the step), ``status`` ("ok", "fallback") and
-``solver_status`` (the shortcut taken or the QP's status). ``last_info`` holds the same
-and ``seconds``, the filter's own time this step (kept out of ``info``, which
-Gymnasium's checker requires to be the same for the same seed and actions).
+(|dq - u|, rad, joint limits included), ``intervention`` (what the collision rows
+changed, in action units: ``|dq - u_box| / s`` with u_box the step clipped to the
+joint limits; what ``penalty`` charges), ``min_gamma`` (before the step, over all ten
+submodels), ``status`` ("ok", "fallback") and ``solver_status`` (the shortcut taken or
+the QP's status). ``last_info`` holds the same and ``seconds``, the filter's own time
+this step (kept out of ``info``, which Gymnasium's checker requires to be the same for
+the same seed and actions).
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ import numpy as np
 from .boundary import Boundary
 from .checks import check_action
 from .qp import QPSolver, make_solver
+from .submodels import SUBMODELS
 
 
 class SafetyFilter(gym.ActionWrapper):
@@ -60,7 +66,9 @@ class SafetyFilter(gym.ActionWrapper):
         env: an env exposing ``posture``, ``active_joints``, ``action_scale``.
         boundary: the learned Gamma; default the shipped 1 cm models on the compiled
             float32 kernel (``Boundary.load(backend="native", dtype=np.float32)``, the
-            fastest single-posture path; float32 rounding is ~1e-5 in Gamma).
+            fastest single-posture path; float32 rounding is ~1e-5 in Gamma). A string
+            names a shipped set by its margin (``"3cm"``: Gamma = 0 at 3 cm from
+            contact) or a model folder, loaded the same way.
         solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
         margin: keep Gamma >= margin instead of >= 0.
         skip_inactive: skip the QP when the clipped action satisfies every row, or when
@@ -70,22 +78,34 @@ class SafetyFilter(gym.ActionWrapper):
             docstring); default: where the native kernel serves, the process has two
             cores or more and it is not a child process (a vector env's worker). The
             actions are the same either way.
+        penalty: subtracted from the reward per unit of intervention, the distance
+            ``|a_filtered - clip(a, -1, 1)|`` in action units (0: the env's reward as
+            it is). It teaches the agent to stay off the boundary instead of pushing
+            along it. A goal-conditioned env's ``compute_reward`` (HER's relabelling)
+            is the task's alone.
     """
 
     def __init__(self, env: gym.Env, boundary: Boundary | None = None,
                  solver: str | QPSolver = "daqp", margin: float = 0.0,
-                 skip_inactive: bool = True, overlap: bool | None = None) -> None:
+                 skip_inactive: bool = True, overlap: bool | None = None,
+                 penalty: float = 0.0) -> None:
         super().__init__(env)
+        if not 0.0 <= penalty < math.inf:
+            raise ValueError(f"penalty must be >= 0 and finite, got {penalty}")
+        self.penalty = float(penalty)
         base = env.unwrapped
         for name in ("posture", "active_joints", "action_scale"):
             if not hasattr(base, name):
                 raise TypeError(f"SafetyFilter needs env.unwrapped.{name} (the robot "
                                 f"posture it filters); {type(base).__name__} has none")
-        self.boundary = boundary or Boundary.load(backend="native", dtype=np.float32)
+        self.boundary = _boundary(boundary)
         self.solver = make_solver(solver) if isinstance(solver, str) else solver
         self.skip_inactive = skip_inactive
         robot = self.boundary.robot
         self._joints = _active_joints(base.active_joints, robot.n_joints)
+        #: per submodel, whether an active joint moves it (the others are left out)
+        self.controlled = np.array([np.isin(sm.features, self._joints).any()
+                                    for sm in SUBMODELS])
         if overlap is None:
             import multiprocessing
 
@@ -145,14 +165,16 @@ class SafetyFilter(gym.ActionWrapper):
             raise ValueError("the env's posture contains NaN or inf; reset the env") from None
         min_gamma = self._rows.min_gamma
         work, nxt = self._work, self._next
-        ok, mode, change = _box()(q, a, C, d, self._joints, self._lower, self._upper, scale,
-                                  act, work, nxt)
+        ok, mode, change = _box()(q, a, C, d, self.controlled, self._joints, self._lower,
+                                  self._upper, scale, act, work, nxt)
         if not ok:
             check_action(action, shape)  # raises with the usual message
         status, solver_status = "ok", _SHORTCUTS[mode]
         if not (self.skip_inactive and mode < 2):  # act holds the step otherwise
             u = work[0]
-            res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C, d, work[1], work[2])
+            keep = self.controlled
+            res = self.solver.solve(self._H, -2.0 * u, *self._no_eq, C[keep], d[keep],
+                                    work[1], work[2])
             solver_status = res.status
             if res.ok:
                 dq = res.x
@@ -162,7 +184,12 @@ class SafetyFilter(gym.ActionWrapper):
             change = math.sqrt(diff @ diff)
             act[:] = np.minimum(np.maximum(dq / scale, -1.0), 1.0)
             _moved(q, act, self._joints, self._lower, self._upper, scale, nxt)  # as box does
+        intervention = 0.0  # mode 0: the step clipped to the limits passes as it is
+        if mode or not self.skip_inactive:
+            moved = act - work[3] / scale
+            intervention = math.sqrt(moved @ moved)
         self.last_info = {"modified": change > 1e-6, "change": change,
+                          "intervention": intervention,
                           "min_gamma": min_gamma, "status": status,
                           "solver_status": solver_status,
                           "seconds": time.perf_counter() - start}
@@ -182,11 +209,31 @@ class SafetyFilter(gym.ActionWrapper):
             self.last_info["seconds"] = time.perf_counter() - start
         obs, reward, terminated, truncated, info = self.env.step(act)
         info["filter"] = {k: v for k, v in self.last_info.items() if k != "seconds"}
+        if self.penalty:
+            reward = float(reward) - self.penalty * self.last_info["intervention"]
         return obs, reward, terminated, truncated, info
 
 
 _POSTURE = (29,)
 _SHORTCUTS = ("rows inactive", "one row, closed form", None)
+
+
+def _boundary(boundary: Boundary | str | None) -> Boundary:
+    """The filter's Gamma: a Boundary, a shipped set's margin ("1cm", "3cm") or a model
+    folder; None is the shipped 1 cm set."""
+    if isinstance(boundary, Boundary):
+        return boundary
+    fast = {"backend": "native", "dtype": np.float32}
+    if boundary is None:
+        return Boundary.load(**fast)
+    if isinstance(boundary, str):
+        import os
+
+        if os.path.isdir(boundary):
+            return Boundary.load(boundary, **fast)
+        return Boundary.load(margin=boundary, **fast)  # names the shipped sets if unknown
+    raise TypeError(f"boundary must be a Boundary, a shipped set's margin ('1cm', '3cm') "
+                    f"or a model folder, got {type(boundary).__name__}")
 
 
 def _posture(q) -> np.ndarray:
@@ -218,8 +265,9 @@ _moved = _along = None
 
 def _box():
     """The filter's per-step work after Gamma's rows, compiled:
-    ``box(q, a, C, d, joints, lower, upper, scale, act, work, nxt) -> (ok, mode,
-    change)``, with ``work`` (4, n) receiving u (the clipped action in rad), the step's
+    ``box(q, a, C, d, controlled, joints, lower, upper, scale, act, work, nxt) -> (ok,
+    mode, change)``, the rows of the submodels not ``controlled`` left out, with
+    ``work`` (4, n) receiving u (the clipped action in rad), the step's
     box ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)`` on the active joints and u
     projected on it, and ``mode``:
 
@@ -266,7 +314,7 @@ def _box():
         _along = along
 
         @numba.njit(cache=True, nogil=True)
-        def box(q, a, C, d, joints, lower, upper, scale, act, work,
+        def box(q, a, C, d, controlled, joints, lower, upper, scale, act, work,
                 nxt):  # pragma: no cover - compiled
             n = len(joints)
             u, lo, hi, boxed = work[0], work[1], work[2], work[3]
@@ -285,6 +333,8 @@ def _box():
                 change += (boxed[j] - u[j]) ** 2
             row, violated = -1, 0
             for i in range(len(d)):
+                if not controlled[i]:
+                    continue
                 s = 0.0
                 for j in range(n):
                     s += C[i, j] * boxed[j]
@@ -318,7 +368,7 @@ def _box():
             for j in range(n):
                 x[j] = min(max(u[j] - lam * c[j], lo[j]), hi[j])
             for i in range(len(d)):
-                if i != row:
+                if i != row and controlled[i]:
                     s = 0.0
                     for j in range(n):
                         s += C[i, j] * x[j]

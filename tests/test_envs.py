@@ -116,6 +116,49 @@ def test_filter_stops_the_robot_when_its_qp_is_infeasible(boundary):
         sca_gym.SafetyFilter(gym.make("CartPole-v1"), boundary)
 
 
+def test_a_submodel_no_active_joint_moves_is_left_out_of_the_filter():
+    """The reaching envs never move the legs, so submodel 8 (leg vs leg) is constant: in
+    the 3 cm set its Gamma is below -1 at the home posture (the legs rest closer than
+    3 cm), a row 0 <= ln(Gamma + 1) no step can satisfy. Left in, it froze the robot."""
+    safe = gym.make("sca_gym/ICubReachSafe-v0", boundary="3cm")
+    filt = safe  # the outermost wrapper is gym.make's; find the filter
+    while not isinstance(filt, sca_gym.SafetyFilter):
+        filt = filt.env
+    assert filt.controlled.tolist() == [k != 8 for k in range(1, 11)]
+    safe.reset(seed=0)
+    q = safe.unwrapped.posture()
+    assert filt.boundary.gamma(q)[7] < -1
+    a = np.random.default_rng(0).uniform(-1, 1, 17).astype(np.float32)
+    _, _, _, _, info = safe.step(a)
+    assert info["filter"]["status"] == "ok"
+    assert np.abs(safe.unwrapped.posture() - q).max() > 1e-3
+    with pytest.raises(TypeError, match="boundary"):
+        sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary=3)
+
+
+def test_the_penalty_charges_what_the_collision_rows_change(boundary):
+    """reward = the task's - penalty * |a_filtered - a_box|, a_box the action clipped to
+    the joint limits: nothing where the rows are inactive, what they change elsewhere."""
+    goal = posture("hands_crossed", boundary.robot)
+    plain = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary)
+    charged = sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary, penalty=0.5)
+    for env in (plain, charged):
+        env.reset(seed=0)
+    charged_steps = 0
+    for _ in range(40):
+        a = _towards(plain, goal)
+        _, r0, _, _, i0 = plain.step(a)
+        _, r1, _, _, i1 = charged.step(a)
+        assert i0["filter"] == i1["filter"]
+        assert r1 == pytest.approx(r0 - 0.5 * i1["filter"]["intervention"], abs=1e-12)
+        if i1["filter"]["solver_status"] == "rows inactive":
+            assert i1["filter"]["intervention"] == 0.0
+        charged_steps += i1["filter"]["intervention"] > 0
+    assert charged_steps > 5
+    with pytest.raises(ValueError, match="penalty"):
+        sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary, penalty=-1.0)
+
+
 def test_sb3_ppo_trains_on_the_safe_env():
     from stable_baselines3 import PPO
 
@@ -326,6 +369,8 @@ def test_the_training_example_logs_evaluations_and_saves_the_model(tmp_path):
                            "--eval-episodes", "1", "--evaluate", str(tmp_path / "model.zip")])
     assert again["eval"] == {k: v for k, v in report["eval"].items() if k != "timesteps"}
     assert (tmp_path / "eval-ICubReachSafe-v0.json").exists()
+    with pytest.raises(SystemExit):  # --env-kwargs must be a JSON object
+        train["main"](["--env-kwargs", "[1]", "--evaluate", str(tmp_path / "model.zip")])
 
 
 def test_the_filters_margin_is_the_one_its_rows_keep(boundary):
