@@ -54,16 +54,19 @@ def test_an_unfinished_series_is_named(tmp_path):
 
 
 def test_the_parity_study_trains_what_is_missing_and_plots(tmp_path, capsys):
-    # a finished run (here written by hand) is kept; the missing one is trained for real
-    root = tmp_path / "runs"
-    _write_run(root, "ICubReach-v0", 0, [(100, 0.0, 3.0), (200, 0.0, 4.0)])
-    kept = (root / "ICubReach-v0" / "seed0" / "curve.json").read_text()
+    # a finished run (here written by hand, in a baseline study) is copied in and kept;
+    # the missing one is trained for real, with the filter's variant
+    base, root = tmp_path / "base", tmp_path / "runs"
+    _write_run(base, "ICubReach-v0", 0, [(100, 0.0, 3.0), (200, 0.0, 4.0)])
+    kept = (base / "ICubReach-v0" / "seed0" / "curve.json").read_text()
     study = runpy.run_path(str(PARITY))["main"]
     assert study(["--algo", "sac", "--timesteps", "200", "--eval-freq", "100",
-                  "--eval-episodes", "1", "--seeds", "0", "--root", str(root)]) == 0
+                  "--eval-episodes", "1", "--seeds", "0", "--root", str(root),
+                  "--baseline", str(base), "--filtered-kwargs", '{"penalty": 0.5}']) == 0
     assert (root / "ICubReach-v0" / "seed0" / "curve.json").read_text() == kept
     trained = root / "ICubReachSafe-v0" / "seed0"
     assert (trained / "model.zip").exists() and (trained / "train.log").exists()
+    assert json.loads((trained / "eval.json").read_text())["env_kwargs"] == {"penalty": 0.5}
     result = json.loads((root / "curves.json").read_text())
     assert (root / "curves.png").stat().st_size > 10_000
     assert result["series"]["ICubReachSafe-v0"]["timesteps"][:2] == [100, 200]
