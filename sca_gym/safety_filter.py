@@ -49,12 +49,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from .boundary import Boundary
-from .checks import check_action
+from .checks import check_action, check_number
 from .qp import QPSolver, make_solver
 from .submodels import SUBMODELS
 
@@ -70,7 +71,9 @@ class SafetyFilter(gym.ActionWrapper):
             names a shipped set by its margin (``"3cm"``: Gamma = 0 at 3 cm from
             contact) or a model folder, loaded the same way.
         solver: QP back end, ``"daqp"`` (fastest here), ``"osqp"`` or ``"proxsuite"``.
-        margin: keep Gamma >= margin instead of >= 0.
+        margin: keep Gamma >= margin instead of >= 0: a float for every submodel, or a
+            mapping submodel number -> margin (the others 0), e.g. ``{4: 2.0, 7: 2.0}``
+            for the arm-torso networks, which the 3 cm set shares with the 1 cm one.
         skip_inactive: skip the QP when the clipped action satisfies every row, or when
             one row alone settles the step in closed form (exact;
             False always solves, to time the QP back ends).
@@ -86,7 +89,7 @@ class SafetyFilter(gym.ActionWrapper):
     """
 
     def __init__(self, env: gym.Env, boundary: Boundary | None = None,
-                 solver: str | QPSolver = "daqp", margin: float = 0.0,
+                 solver: str | QPSolver = "daqp", margin: float | Mapping[int, float] = 0.0,
                  skip_inactive: bool = True, overlap: bool | None = None,
                  penalty: float = 0.0) -> None:
         super().__init__(env)
@@ -121,19 +124,36 @@ class SafetyFilter(gym.ActionWrapper):
         self._no_eq = (np.zeros((0, n)), np.zeros(0))
         self._work = np.empty((4, n))  # the compiled step's u, box bounds, boxed u
         self._next = np.empty(robot.n_joints)  # the posture the filtered step leads to
+        self._d = np.empty(len(SUBMODELS))  # the rows' d with the per-submodel margins
         self.last_info: dict = {}
         if hasattr(base, "compute_reward"):  # goal-conditioned envs: HER reads it here
             self.compute_reward = base.compute_reward
 
     @property
-    def margin(self) -> float:
-        """Gamma is kept >= margin; setting it rebuilds the constraint rows."""
-        return self._rows.margin
+    def margin(self) -> float | dict[int, float]:
+        """Gamma is kept >= margin (a float, or per submodel a dict); setting it rebuilds
+        the constraint rows."""
+        return dict(self._margins) if self._margins else self._rows.margin
 
     @margin.setter
-    def margin(self, value: float) -> None:
+    def margin(self, value: float | Mapping[int, float]) -> None:
+        extra = np.zeros(len(SUBMODELS))
+        self._margins = {}
+        if isinstance(value, Mapping):
+            numbers = [sm.number for sm in SUBMODELS]
+            for k, m in value.items():
+                k = int(k) if isinstance(k, str) and k.isdigit() else k  # JSON keys
+                if k not in numbers:
+                    raise ValueError(f"margin names submodel {k!r}; submodels are "
+                                     f"1..{len(numbers)}")
+                extra[numbers.index(k)] = check_number(f"margin of submodel {k}", m)
+                self._margins[int(k)] = float(m)
+            value = 0.0
+        # the per-submodel part moves d = ln(Gamma - m + 1) in the compiled step
+        self._extra = extra
         self._rows = self.boundary.rows(self._joints, value,  # checks the value
                                         threaded=self._overlap)
+        self._exp_floor = math.exp(self._rows.floor)
 
     @property
     def overlap(self) -> bool:
@@ -165,8 +185,10 @@ class SafetyFilter(gym.ActionWrapper):
             raise ValueError("the env's posture contains NaN or inf; reset the env") from None
         min_gamma = self._rows.min_gamma
         work, nxt = self._work, self._next
-        ok, mode, change = _box()(q, a, C, d, self.controlled, self._joints, self._lower,
-                                  self._upper, scale, act, work, nxt)
+        ok, mode, change = _box()(q, a, C, d, self._extra, self._exp_floor, self._d,
+                                  self.controlled, self._joints, self._lower, self._upper,
+                                  scale, act, work, nxt)
+        d = self._d  # with the per-submodel margins
         if not ok:
             check_action(action, shape)  # raises with the usual message
         status, solver_status = "ok", _SHORTCUTS[mode]
@@ -265,8 +287,11 @@ _moved = _along = None
 
 def _box():
     """The filter's per-step work after Gamma's rows, compiled:
-    ``box(q, a, C, d, controlled, joints, lower, upper, scale, act, work, nxt) -> (ok,
-    mode, change)``, the rows of the submodels not ``controlled`` left out, with
+    ``box(q, a, C, d, extra, exp_floor, d_out, controlled, joints, lower, upper, scale,
+    act, work, nxt) -> (ok, mode, change)``, with ``d_out`` receiving d moved by the
+    per-submodel margins ``extra``, ``ln(max(e^d - extra, e^floor))`` (exact: e^d is
+    Gamma - m + 1 wherever d is above its floor), the rows of the submodels not
+    ``controlled`` left out, and
     ``work`` (4, n) receiving u (the clipped action in rad), the step's
     box ``max(q^- - q, -s) <= dq <= min(q^+ - q, s)`` on the active joints and u
     projected on it, and ``mode``:
@@ -314,9 +339,12 @@ def _box():
         _along = along
 
         @numba.njit(cache=True, nogil=True)
-        def box(q, a, C, d, controlled, joints, lower, upper, scale, act, work,
-                nxt):  # pragma: no cover - compiled
+        def box(q, a, C, d_in, extra, exp_floor, d, controlled, joints, lower, upper,
+                scale, act, work, nxt):  # pragma: no cover - compiled
             n = len(joints)
+            for i in range(len(d_in)):
+                d[i] = d_in[i] if extra[i] == 0.0 else np.log(
+                    max(np.exp(d_in[i]) - extra[i], exp_floor))
             u, lo, hi, boxed = work[0], work[1], work[2], work[3]
             for j in range(n):
                 if not np.isfinite(a[j]):

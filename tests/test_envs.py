@@ -387,6 +387,31 @@ def test_the_filters_margin_is_the_one_its_rows_keep(boundary):
         env.margin = float("nan")
 
 
+def test_a_margin_per_submodel_is_the_scalar_margin_where_they_agree(boundary):
+    """margin={k: m} moves each row's d = ln(Gamma_k - m_k + 1) inside the compiled step;
+    with every submodel at m it is the scalar margin m, step by step."""
+    goal = posture("hands_crossed", boundary.robot)
+    env = gym.make("sca_gym/ICubReach-v0")
+    scalar = sca_gym.SafetyFilter(env, boundary, margin=2.0)
+    mapped = sca_gym.SafetyFilter(env, boundary, margin={k: 2.0 for k in range(1, 11)})
+    assert mapped.margin == {k: 2.0 for k in range(1, 11)}
+    env.reset(seed=0)
+    modified = 0
+    for _ in range(40):
+        a = _towards(env, goal)
+        np.testing.assert_allclose(mapped.action(a), scalar.action(a), atol=1e-6)
+        modified += scalar.last_info["modified"]
+        env.step(scalar.action(a))
+    assert modified > 5
+    one = sca_gym.SafetyFilter(env, boundary, margin={1: 50.0})  # the arm-arm row alone
+    one.action(_towards(env, goal))
+    assert one.last_info["solver_status"] != "rows inactive"
+    with pytest.raises(ValueError, match="submodel 11"):
+        sca_gym.SafetyFilter(env, boundary, margin={11: 1.0})
+    with pytest.raises(ValueError, match="margin of submodel 4"):
+        sca_gym.SafetyFilter(env, boundary, margin={4: float("nan")})
+
+
 def test_self_contacts_are_the_non_adjacent_ones_of_an_unfiltered_query(robot):
     # The sim filters adjacent pairs out of PyBullet's broad phase (to skip their
     # narrow phase); a client without that filter finds the same non-adjacent contacts.
