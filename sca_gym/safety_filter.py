@@ -81,8 +81,9 @@ class SafetyFilter(gym.ActionWrapper):
             docstring); default: where the native kernel serves, the process has two
             cores or more and it is not a child process (a vector env's worker). The
             actions are the same either way.
-        penalty: subtracted from the reward per unit of intervention, the distance
-            ``|a_filtered - clip(a, -1, 1)|`` in action units (0: the env's reward as
+        penalty: subtracted from the reward per unit of intervention, what the
+            collision rows changed: ``|a_filtered - a_box|`` in action units, a_box the
+            action clipped to [-1, 1] and to the joint limits (0: the env's reward as
             it is). It teaches the agent to stay off the boundary instead of pushing
             along it. A goal-conditioned env's ``compute_reward`` (HER's relabelling)
             is the task's alone.
