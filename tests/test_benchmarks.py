@@ -116,6 +116,11 @@ def test_bench_env_compares_filtered_and_unfiltered(tmp_path, capsys):
         # (episodes end at success, so the step counts may differ)
         assert held["filtered"]["episodes"] == held["unfiltered"]["episodes"] == 2
     assert (tmp_path / "env.png").exists()
+    # by default the safe envs' filter, as gym.make("sca_gym/ICubReachSafe-v0") gives it
+    from sca_gym.envs.safe import SAFE_FILTER
+
+    assert report["models"] == f"icub_v2_5/nn-{SAFE_FILTER['boundary']}"
+    assert report["gamma_margin"] == {str(k): v for k, v in SAFE_FILTER["margin"].items()}
 
 
 def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):

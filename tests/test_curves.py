@@ -40,6 +40,11 @@ def test_seeds_are_summarized_per_step_and_parity_is_judged_on_the_final_evaluat
     assert verdict["collision_ratio"] == pytest.approx(80.0)
     strict = parity(summary, "Reach", "ReachSafe", tolerance=0.03, factor=100)
     assert not strict["success_ok"] and not strict["collision_ok"]
+    _write_run(tmp_path, "ReachSafer", 0, [(100, 0.2, 0.0), (200, 0.7, 0.0)])
+    safer = {k: summarize(v) for k, v in read_runs(str(tmp_path)).items()}
+    none = parity(safer, "Reach", "ReachSafer")  # no collision step with the filter
+    assert none["collision_ratio"] is None and none["collision_ok"]
+    json.loads(json.dumps(none), parse_constant=pytest.fail)  # strict JSON: no Infinity
 
 
 def test_an_unfinished_series_is_named(tmp_path):

@@ -159,6 +159,24 @@ def test_the_penalty_charges_what_the_collision_rows_change(boundary):
         sca_gym.SafetyFilter(gym.make("sca_gym/ICubReach-v0"), boundary, penalty=-1.0)
 
 
+def test_the_safe_envs_filter_is_the_chosen_one_unless_told():
+    from sca_gym.envs.safe import SAFE_FILTER
+
+    def filter_of(env):
+        while not isinstance(env, sca_gym.SafetyFilter):
+            env = env.env
+        return env
+
+    safe = filter_of(gym.make("sca_gym/ICubReachSafe-v0"))
+    assert safe.boundary.margin == float(SAFE_FILTER["boundary"].rstrip("cm")) / 100
+    assert safe.margin == SAFE_FILTER["margin"] and safe.penalty == SAFE_FILTER["penalty"]
+    plain = filter_of(gym.make("sca_gym/ICubReachBimanualSafe-v0", boundary="1cm",
+                               margin=0.0, penalty=0.0))
+    assert (plain.boundary.margin, plain.margin, plain.penalty) == (0.01, 0.0, 0.0)
+    goal = filter_of(gym.make("sca_gym/ICubReachGoalSafe-v0"))
+    assert goal.penalty == 0.0  # HER relabels with compute_reward, the task's alone
+
+
 def test_sb3_ppo_trains_on_the_safe_env():
     from stable_baselines3 import PPO
 

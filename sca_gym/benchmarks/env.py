@@ -92,15 +92,23 @@ def _paired(env, episodes: int, seed: int, filters: dict[str, SafetyFilter | Non
 
 
 def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
-        margin: float = 0.0, models: str = "icub_v2_5", model_margin: str = "1cm",
-        out: str | None = None, plot: str | None = None, progress: bool = True) -> dict:
-    """Run the benchmark; returns the report (also written to ``out`` as JSON)."""
+        margin: float | dict | None = None, models: str = "icub_v2_5",
+        model_margin: str | None = None, out: str | None = None, plot: str | None = None,
+        progress: bool = True) -> dict:
+    """Run the benchmark; returns the report (also written to ``out`` as JSON). The
+    filter is the safe envs' (``sca_gym.envs.safe.SAFE_FILTER``) where ``model_margin``
+    (the model set: "1cm", "3cm") and ``margin`` (Gamma's) are not given."""
+    from sca_gym.envs.safe import SAFE_FILTER
+
+    model_margin = SAFE_FILTER["boundary"] if model_margin is None else model_margin
+    margin = dict(SAFE_FILTER["margin"]) if margin is None else margin
     # the filter's default evaluator: the compiled kernel in float32
     boundary = Boundary.load(models, model_margin, backend="native", dtype=np.float32)
     boundary.gamma_and_grad(boundary.robot.zero().astype(np.float32))  # compile first
     report = {"benchmark": "safety filter on a random policy", "episodes": episodes,
-              "seed": seed, "models": f"{models}/nn-{model_margin}", "gamma_margin": margin,
-              "envs": {}}
+              "seed": seed, "models": f"{models}/nn-{model_margin}",
+              "gamma_margin": {str(k): v for k, v in margin.items()} if isinstance(
+                  margin, dict) else margin, "envs": {}}
     for env_id in ENVS:
         env = gym.make(env_id).unwrapped  # TimeLimit re-added below, same for both runs
         env = gym.wrappers.TimeLimit(env, gym.spec(env_id).max_episode_steps)

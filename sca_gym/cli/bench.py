@@ -160,9 +160,11 @@ def register(sub) -> None:
     p.add_argument("--timing-episodes", type=int, default=5,
                    help="episodes on which the other QP back ends are timed")
     p.add_argument("--models", default="icub_v2_5", help="shipped model set or folder")
-    p.add_argument("--margin", default="1cm", help="model set margin (1cm or 3cm)")
-    p.add_argument("--gamma-margin", type=float, default=0.0,
-                   help="the filter keeps Gamma >= this")
+    p.add_argument("--margin", help="model set margin, 1cm or 3cm (default: the safe "
+                   "envs' filter's, sca_gym.envs.safe.SAFE_FILTER)")
+    p.add_argument("--gamma-margin", type=float,
+                   help="the filter keeps every Gamma >= this (default: the safe envs' "
+                   "filter's margins)")
     p.add_argument("--out", help="write the results as JSON here")
     p.add_argument("--plot", help="write a PNG chart here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

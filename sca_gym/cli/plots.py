@@ -37,10 +37,12 @@ def cmd_plot_curves(args: argparse.Namespace) -> int:
               f"episode {cost['mean']:.2f}")
     if "parity" in result:
         p = result["parity"]
+        fewer = ("none with the filter" if p["collision_ratio"] is None
+                 else f"{p['collision_ratio']:.1f}x fewer")
         print(f"parity: success {p['filtered']} - {p['unfiltered']} = "
               f"{p['success_gap']:+.3f} (target >= -{p['tolerance']}: "
-              f"{'met' if p['success_ok'] else 'missed'}); collision steps "
-              f"{p['collision_ratio']:.1f}x fewer (target >= {p['factor']:g}x: "
+              f"{'met' if p['success_ok'] else 'missed'}); collision steps {fewer} "
+              f"(target >= {p['factor']:g}x fewer: "
               f"{'met' if p['collision_ok'] else 'missed'})")
     print(f"wrote {args.out}" + (f" and {args.json}" if args.json else ""))
     return 0

@@ -79,11 +79,13 @@ def parity(summary: dict, unfiltered: str, filtered: str, tolerance: float = 0.0
     gap = b["success_rate"]["mean"] - a["success_rate"]["mean"]
     cost_a = a["collision_steps_per_episode"]["mean"]
     cost_b = b["collision_steps_per_episode"]["mean"]
-    ratio = float("inf") if cost_b == 0 else cost_a / cost_b
+    # None where the filtered runs had no collision step (JSON has no infinity)
+    ratio = None if cost_b == 0 else cost_a / cost_b
     return {"unfiltered": unfiltered, "filtered": filtered,
             "seeds": [a["seeds"], b["seeds"]],
             "success_gap": gap, "success_ok": bool(gap >= -tolerance),
-            "collision_ratio": ratio, "collision_ok": bool(ratio >= factor),
+            "collision_ratio": ratio,
+            "collision_ok": bool(cost_b == 0 or ratio >= factor),
             "tolerance": tolerance, "factor": factor}
 
 
