@@ -2,7 +2,7 @@
 
     python examples/rl_parity.py --algo ppo --timesteps 200000 --seeds 0 1 2 \\
         --jobs 2 --root results/rl/ppo
-    python examples/rl_parity.py --filtered-kwargs '{"boundary": "3cm", "penalty": 0.1}' \\
+    python examples/rl_parity.py --filtered-kwargs '{"boundary": "3cm", "margin": 0.0}' \\
         --baseline results/rl/ppo --jobs 2 --root results/rl/ppo-3cm-penalty
 
 Runs ``examples/train.py`` for every (env, seed) whose ``ROOT/ENV/seedK/eval.json`` is
@@ -61,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time")
     parser.add_argument("--root", default="results/rl/ppo", help="output folder")
     parser.add_argument("--filtered-kwargs", type=json.loads, default={}, metavar="JSON",
-                        help="gym.make keyword arguments of the filtered env")
+                        help="gym.make keyword arguments of the filtered env, a JSON "
+                        "object (default: its registered filter, SAFE_FILTER)")
     parser.add_argument("--baseline", metavar="ROOT",
                         help="copy the unfiltered env's finished runs from this root")
     args = parser.parse_args(argv)

@@ -5,7 +5,7 @@
     python examples/train.py --algo sac --env sca_gym/ICubReachGoal-v0 --out runs/sac_her
     python examples/train.py --env sca_gym/ICubReachSafe-v0 --evaluate runs/ppo_safe/model.zip
     python examples/train.py --env sca_gym/ICubReachSafe-v0 \
-        --env-kwargs '{"boundary": "3cm", "penalty": 0.1}' --out runs/ppo_safe_3cm
+        --env-kwargs '{"boundary": "1cm", "margin": 0.0, "penalty": 0.0}' --out runs/ppo_1cm
 
 Shows SB3's progress bar; every ``--eval-freq`` steps it evaluates the deterministic
 policy on ``--eval-episodes`` seeded episodes and logs ``eval/success_rate``,
@@ -21,7 +21,8 @@ model on ``--env`` (the same seeded episodes) and writes ``eval-<env>.json`` bes
 e.g. a policy trained behind one set of boundary models, behind the shipped ones.
 ``--env-kwargs`` (JSON) go to ``gym.make`` for training and evaluation alike, e.g. the
 safe envs' ``boundary`` (a shipped set's margin or a model folder), ``margin`` and
-``penalty``.
+``penalty`` (by default ``sca_gym.envs.safe.SAFE_FILTER``'s; the example above trains
+behind the plain 1 cm filter).
 """
 
 from __future__ import annotations
