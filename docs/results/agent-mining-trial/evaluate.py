@@ -4,9 +4,9 @@ committed planning queries' Gamma, and the parity policies behind the filter.
     python docs/results/agent-mining-trial/evaluate.py FOLDER 4 2
 """
 import json
+import runpy
 import sys
 
-import gymnasium as gym
 import numpy as np
 import sca_gym.envs  # noqa: F401
 from sca_gym.planners.queries import load_queries
@@ -16,7 +16,6 @@ from sca_gym.boundary import Boundary
 from sca_gym.learning.evaluate import evaluate_model
 from sca_gym.learning.model import load_model
 from sca_gym.robot import ICub
-from sca_gym.safety_filter import SafetyFilter
 
 folder, ks = sys.argv[1], [int(k) for k in sys.argv[2:]]
 robot = ICub()
@@ -40,24 +39,16 @@ report["query ends below margin 2 (mined, shipped)"] = [
     sum(e[2] < 2 for e in ends), sum(e[3] < 2 for e in ends)]
 print("query ends with min Gamma < 2 (mined, shipped):",
       report["query ends below margin 2 (mined, shipped)"], flush=True)
+# the parity policies behind the mined networks in the plain filter (margin 0, no
+# penalty), through the training example's own evaluation (the same seeded episodes)
+evaluate = runpy.run_path("examples/train.py")["evaluate"]
 b = Boundary.load(folder, backend="native", dtype=np.float32)
 runs = []
 for s in range(3):
     model = PPO.load(f"results/rl/ppo/ICubReachSafe-v0/seed{s}/model.zip", device="cpu")
-    env = SafetyFilter(gym.make("sca_gym/ICubReach-v0"), b)
-    succ, cost = [], []
-    for ep in range(50):
-        obs, info = env.reset(seed=10000 + ep)
-        done, c = False, 0
-        while not done:
-            a, _ = model.predict(obs, deterministic=True)
-            obs, _, term, trunc, info = env.step(a)
-            c += info["cost"] > 0
-            done = term or trunc
-        succ.append(info["is_success"])
-        cost.append(c)
-    runs.append({"success_rate": float(np.mean(succ)),
-                 "collision_steps_per_episode": float(np.mean(cost))})
+    result = evaluate(model, "sca_gym/ICubReachSafe-v0", 50,
+                      env_kwargs={"boundary": b, "margin": 0.0, "penalty": 0.0})
+    runs.append({k: result[k] for k in ("success_rate", "collision_steps_per_episode")})
 report["parity policies behind the mined filter"] = runs
 print(runs, "mean collision steps", np.mean([r["collision_steps_per_episode"] for r in runs]),
       "success", np.mean([r["success_rate"] for r in runs]))
