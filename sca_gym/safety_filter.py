@@ -48,6 +48,7 @@ the same seed and actions).
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Mapping
 
@@ -250,8 +251,6 @@ def _boundary(boundary: Boundary | str | None) -> Boundary:
     if boundary is None:
         return Boundary.load(**fast)
     if isinstance(boundary, str):
-        import os
-
         if os.path.isdir(boundary):
             return Boundary.load(boundary, **fast)
         return Boundary.load(margin=boundary, **fast)  # names the shipped sets if unknown
