@@ -11,7 +11,8 @@ from setuptools import Extension, setup
 setup(ext_modules=[Extension(
     "sca_gym.boundary._native", ["sca_gym/boundary/_native.c"],
     depends=["sca_gym/boundary/_native_kernel.h", "sca_gym/boundary/_native_rows.h",
-             "sca_gym/boundary/_native_batch.h", "sca_gym/boundary/_native_certify.h"],
+             "sca_gym/boundary/_native_batch.h", "sca_gym/boundary/_native_certify.h",
+             "sca_gym/boundary/_native_points.h"],
     include_dirs=[numpy.get_include()],
     extra_compile_args=["-O3", "-ffp-contract=fast", "-fno-math-errno", "-Wno-psabi",
                         "-pthread"],

@@ -53,14 +53,19 @@ class BatchForwardKinematics:
         for link in self.links:
             visit(link)
         self._steps = []  # (child slot, parent slot or -1, origin, K, K^2, joint index)
+        #: the chain as data, in topological order: (link, parent slot or -1, origin
+        #: (4, 4), unit axis (3,), joint index in q or -1 for a fixed joint)
+        self.chain: list[tuple[str, int, np.ndarray, np.ndarray, int]] = []
         slot = {name: i for i, name in enumerate(order)}
         for name in order:
             if name not in parent_joint:
                 self._steps.append((slot[name], -1, np.eye(4), None, None, -1))
+                self.chain.append((name, -1, np.eye(4), np.array([1.0, 0.0, 0.0]), -1))
                 continue
             parent, origin, axis, index = parent_joint[name]
             k = _skew(axis)
             self._steps.append((slot[name], slot[parent], origin, k, k @ k, index))
+            self.chain.append((name, slot[parent], origin, axis, index))
         self._n = len(order)
         self._out = np.array([slot[name] for name in self.links])
 

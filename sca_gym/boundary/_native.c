@@ -29,6 +29,10 @@
 #include <stdint.h>
 
 #define MAX_WIDTH 256
+/* the points stage's largest tables (_native_points.h) and z = [q, d] */
+#define MAX_STAGE_FRAMES 160
+#define MAX_STAGE_POINTS 256
+#define MAX_Z 1024
 /* the kernels' status -1: what they refuse to index */
 #define BAD_PACKING "packed ints out of range (a width over MAX_WIDTH or a joint index outside q)"
 #define ALIGN __attribute__((aligned(32)))
@@ -107,6 +111,7 @@
 static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
     const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
     const int64_t K = iv[0], W = iv[1], n1 = iv[2], n2 = iv[3], n3 = iv[4], J = iv[5];
+    const int64_t size = PyArray_SIZE(ints);
     for (int i = 1; i < 5; i++)
         if (iv[i] < 0 || iv[i] > MAX_WIDTH || iv[i] % 8) {
             PyErr_SetString(PyExc_ValueError, "packed ints: a width is negative, over "
@@ -118,9 +123,53 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
         return 0;
     }
     const int64_t params = K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1);
-    if (PyArray_SIZE(ints) != 6 + K + K * W || PyArray_SIZE(p) != params) {
+    /* the points stage's tables follow (_native_points.h) */
+    const int64_t s0 = 6 + K + K * W;
+    if (size < s0 + 5) {
         PyErr_SetString(PyExc_TypeError,
                         "params and ints are not a packing of compiled.pack (sizes differ)");
+        return 0;
+    }
+    const int64_t *st = iv + s0, C = st[0], O = st[1], F = st[2], P = st[3], D = st[4];
+    if (C < 0 || O < 0 || O > K || F < 0 || F > MAX_STAGE_FRAMES || P < 0 ||
+        P > MAX_STAGE_POINTS || D < 0 || J + D > MAX_Z || C > F) {
+        PyErr_SetString(PyExc_ValueError, "packed ints: the points stage's sizes are out "
+                                          "of range");
+        return 0;
+    }
+    if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 2 * D ||
+        PyArray_SIZE(p) != params + 15 * F + 3 * P) {
+        PyErr_SetString(PyExc_TypeError,
+                        "params and ints are not a packing of compiled.pack (sizes differ)");
+        return 0;
+    }
+    const int64_t *chains = st + 5, *frames = chains + 4 * C, *pframe = frames + 3 * F,
+                  *outs = pframe + P, *pairs = outs + 6 * O;
+    int bad = 0;
+    for (int64_t c = 0; c < C; c++) {
+        const int64_t *e = chains + 4 * c;
+        bad |= e[0] < 0 || e[1] < 1 || e[0] + e[1] > F || e[2] < 0 || e[3] < 0 ||
+               e[2] + e[3] > P;
+        for (int64_t f = e[0]; !bad && f < e[0] + e[1]; f++)
+            bad |= frames[3 * f] < -1 || frames[3 * f] >= f ||
+                   (frames[3 * f] >= 0 && frames[3 * f] < e[0]) || frames[3 * f + 1] < -1 ||
+                   frames[3 * f + 1] >= J || (frames[3 * f + 2] != 1 && frames[3 * f + 2] != -1);
+        for (int64_t i = e[2]; !bad && i < e[2] + e[3]; i++)
+            bad |= pframe[i] < e[0] || pframe[i] >= e[0] + e[1];
+    }
+    int64_t pairs_seen = 0;
+    for (int64_t o = 0; !bad && o < O; o++) {
+        const int64_t *e = outs + 6 * o;
+        bad |= e[0] < 0 || e[0] >= K || e[1] < 0 || e[1] >= C || e[2] < 0 || e[2] >= C ||
+               e[3] < J || e[4] < 0 || e[3] + e[4] > J + D || e[5] != pairs_seen;
+        for (int64_t i = 0; !bad && i < e[4]; i++)
+            bad |= pairs[2 * (e[5] + i)] < 0 || pairs[2 * (e[5] + i)] >= chains[4 * e[1] + 3] ||
+                   pairs[2 * (e[5] + i) + 1] < 0 ||
+                   pairs[2 * (e[5] + i) + 1] >= chains[4 * e[2] + 3];
+        pairs_seen += e[4];
+    }
+    if (bad || pairs_seen != D) {
+        PyErr_SetString(PyExc_ValueError, "packed ints: a points-stage index is out of range");
         return 0;
     }
     if (!indices) return 1; /* the single-posture kernel checks them as it reads them */
@@ -130,11 +179,18 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
             return 0;
         }
     for (int64_t t = 0; t < K * W; t++)
-        if (iv[6 + K + t] < 0 || iv[6 + K + t] >= J) {
+        if (iv[6 + K + t] < 0 || iv[6 + K + t] >= J + D) {
             PyErr_SetString(PyExc_ValueError, "packed ints: a joint index is outside 0..J-1");
             return 0;
         }
     return 1;
+}
+
+/* Whether the packing has a points stage (networks reading point distances): the batch
+ * kernel and the certifier take networks on the joints alone. */
+static int has_points(PyObject *ints) {
+    const int64_t *iv = (const int64_t *)PyArray_DATA((PyArrayObject *)ints);
+    return iv[6 + iv[0] + iv[0] * iv[1] + 1] > 0;
 }
 
 /* The dtype of packed weights (NPY_FLOAT32 or NPY_FLOAT64) when params and ints are
@@ -236,6 +292,11 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
     }
     const int type = packed_weights(args[1], args[2], 1);
     if (!type) return NULL;
+    if (has_points(args[2])) {
+        PyErr_SetString(PyExc_ValueError, "gamma_batch takes networks on the joints alone; "
+                                          "these read point distances");
+        return NULL;
+    }
     for (int i = 0; i < 4; i += 3)
         if (type != NPY_FLOAT32 || !PyArray_Check(args[i]) ||
             !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i]) ||

@@ -166,6 +166,11 @@ static PyObject *py_certify(PyObject *self, PyObject *const *args, Py_ssize_t na
         PyErr_SetString(PyExc_TypeError, "certify takes float64 packed weights");
         return NULL;
     }
+    if (has_points(args[3])) { /* its interval bounds are on the joints' boxes */
+        PyErr_SetString(PyExc_ValueError, "certify takes networks on the joints alone; "
+                                          "these read point distances");
+        return NULL;
+    }
     const int64_t *iv = (const int64_t *)PyArray_DATA((PyArrayObject *)args[3]);
     const double min_length = PyFloat_AsDouble(args[6]);
     if (PyErr_Occurred()) return NULL;

@@ -106,33 +106,48 @@ INLINE void BACK(T *restrict out, const T *restrict g, const T *restrict w, int 
     }
 }
 
+#include "_native_points.h"
+
 /* See _native.c: Gamma (K,) and, with grad, dGamma/dq (K, J) into zeroed out; 0 when q is
- * not finite (nothing evaluated). */
+ * not finite (nothing evaluated). The networks read z = [q, d(q)]: q, then the point
+ * distances of the points stage (_native_points.h), when the packing has one. */
 EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict p,
                                           const int64_t *restrict ints, T *restrict gamma,
                                           T *restrict out, int grad) {
     const int K = (int)ints[0], W = (int)ints[1], n1 = (int)ints[2], n2 = (int)ints[3],
               n3 = (int)ints[4], J = (int)ints[5];
-    const int64_t *n_used = ints + 6, *used = ints + 6 + K;
+    const int64_t *n_used = ints + 6, *used = ints + 6 + K, *st = used + (long)K * W;
     for (int t = 0; t < J; t++)
         if (!isfinite(q[t])) return 0;
     if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
+    const int O = (int)st[1], Z = J + (int)st[4];
+    if (st[2] > MAX_STAGE_FRAMES || st[3] > MAX_STAGE_POINTS || Z > MAX_Z) return -1;
     const T *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + K * n1,
             *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + K * n2, *b3 = w3 + (long)K * n2 * n3,
             *wo = b3 + K * n3, *bo = wo + K * n3;
     T x[MAX_WIDTH] ALIGN, h1[MAX_WIDTH] ALIGN, h2[MAX_WIDTH] ALIGN, h3[MAX_WIDTH] ALIGN,
       g1[MAX_WIDTH] ALIGN, g2[MAX_WIDTH] ALIGN, g3[MAX_WIDTH] ALIGN;
     /* Numba callers reach this without an entry point's packing check: refuse an index
-     * outside q or a count above W before reading any (one vectorised pass). */
+     * outside z or a count above W before reading any (one vectorised pass). */
     uint64_t bad = 0;
-    for (long t = 0; t < (long)K * W; t++) bad |= (uint64_t)used[t] >= (uint64_t)J;
+    for (long t = 0; t < (long)K * W; t++) bad |= (uint64_t)used[t] >= (uint64_t)Z;
     for (int k = 0; k < K; k++) bad |= (uint64_t)n_used[k] > (uint64_t)W;
     if (bad) return -1;
+    T zs[O ? MAX_Z : 1], fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
+      pts[O ? 3 * MAX_STAGE_POINTS : 1];
+    const T *z = q;
+    if (O) {
+        for (int t = 0; t < J; t++) zs[t] = q[t];
+        CAT(points_forward, SUF)(q, st, bo + K, fr, wax, pts, zs);
+        z = zs;
+    }
     for (int k = 0; k < K; k++) {
         const T *w1k = w1 + (long)k * W * n1, *w2k = w2 + (long)k * n1 * n2,
                 *w3k = w3 + (long)k * n2 * n3, *wok = wo + k * n3;
-        for (int t = 0; t < W; t++) x[t] = q[used[k * W + t]];
-        LAYER(h1, b1 + k * n1, x, w1k, W, n1);
+        /* the first layer runs over this submodel's own rows (padded to even / to L) */
+        const int rows = (int)n_used[k], even = (rows + 1) & ~1, lanes = (rows + L - 1) / L * L;
+        for (int t = 0; t < lanes; t++) x[t] = z[used[k * W + t]];
+        LAYER(h1, b1 + k * n1, x, w1k, even, n1);
         LAYER(h2, b2 + k * n2, h1, w2k, n1, n2);
         LAYER(h3, b3 + k * n3, h2, w3k, n2, n3);
         T acc = bo[k];
@@ -144,8 +159,26 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         for (int i = 0; i < n2; i++) g2[i] *= (T)1.0 - h2[i] * h2[i];
         BACK(g1, g2, w2k, n1, n2);
         for (int i = 0; i < n1; i++) g1[i] *= (T)1.0 - h1[i] * h1[i];
-        BACK(x, g1, w1k, W, n1);
-        for (int t = 0; t < n_used[k]; t++) out[(long)k * J + used[k * W + t]] = x[t];
+        BACK(x, g1, w1k, lanes, n1);
+        T *outk = out + (long)k * J;
+        if (!O) {
+            for (int t = 0; t < rows; t++) outk[used[k * W + t]] = x[t];
+            continue;
+        }
+        T gz[MAX_Z], facc[6 * MAX_STAGE_FRAMES];
+        const int64_t *outs = st + 5 + 4 * st[0] + 3 * st[2] + st[3];
+        for (int o = 0; o < O; o++) /* a distance no weight reads has gradient 0 */
+            if (outs[6 * o] == k)
+                for (int i = 0; i < outs[6 * o + 4]; i++) gz[outs[6 * o + 3] - J + i] = 0;
+        for (int t = 0; t < rows; t++) {
+            const int64_t i = used[k * W + t];
+            if (i < J) outk[i] = x[t];
+            else gz[i - J] = x[t];
+        }
+        for (int o = 0; o < O; o++)
+            if (outs[6 * o] == k)
+                CAT(points_backward, SUF)(st, fr, wax, pts, o, gz + (outs[6 * o + 3] - J),
+                                          outk, facc);
     }
     return 1;
 }

@@ -10,12 +10,14 @@ import numpy as np
 
 from ..checks import real_array
 from ..constraints import FLOOR
-from ..learning.model import BoundaryModel, card_geometry, load_model, model_files
+from ..learning.model import NETWORKS, BoundaryModel, card_geometry, load_model, model_files
 from ..learning.network import Network
 from ..robot import ICub
 from ..submodels import SUBMODELS, submodel
+from ..learning.points_network import PointsNetwork
 from .fused import FusedWeights, feature_map
-from .kernels import NumbaKernel, NumpyKernel, TorchKernel
+from .kernels import NumbaKernel, NumpyKernel, PointsKernel, TorchKernel
+from .points import PointsStage
 from .rows import GammaRows
 
 BACKENDS = ("native", "numpy", "torch")  #: "native" is the default; "numba" is its old name
@@ -42,6 +44,20 @@ def models_folder(name: str = "icub_v2_5", margin: str = "1cm") -> str:
         raise ValueError(f"no shipped models '{name}' with margin '{margin}'; available: "
                          f"{', '.join(sets) or 'none'}")
     return folder
+
+
+def _on_z(net, a: np.ndarray, c: np.ndarray, columns: slice | None, size: int):
+    """``(network, A, c)`` of a fused output on z = [q, d] (``size`` long): the joint
+    map ``(a, c)`` widened with zero columns, and for a points network its distances'
+    min-max scaling on ``columns``."""
+    wide = np.zeros((a.shape[0], size))
+    wide[:, :a.shape[1]] = a
+    if columns is None:
+        return net, wide, c
+    scale = np.zeros((net.n_distances, size))
+    span = net.d_hi - net.d_lo
+    scale[np.arange(net.n_distances), np.arange(columns.start, columns.stop)] = 1.0 / span
+    return net.network, np.vstack([wide, scale]), np.concatenate([c, -net.d_lo / span])
 
 
 class Boundary:
@@ -81,6 +97,7 @@ class Boundary:
         self.submodels = tuple(sm.number for sm in SUBMODELS)
         self.cards = dict(cards or {})
         entries, self.sources = [], {}
+        stage = PointsStage(self.robot, self.robot.n_joints)
         for sm in SUBMODELS:
             own = sm.number in networks
             if not own and (sm.mirror_of is None or sm.mirror_of not in networks):
@@ -95,8 +112,16 @@ class Boundary:
                                  f"expected {submodel(source).dim}")
             a, c = feature_map(sm.features, self.robot.lower, self.robot.upper,
                                self.robot.n_joints, perm, flip)
-            entries.append((net, a, c))
+            columns = None
+            if isinstance(net, PointsNetwork):
+                columns = stage.add(len(entries), net.points, submodel(source).features,
+                                    mirrored=not own)
+            entries.append((net, a, c, columns))
             self.sources[sm.number] = source
+        #: the point-distance inputs (None when no network reads points): the kernels
+        #: then evaluate the networks on z = [q, d(q)] (see :mod:`.points`)
+        self.stage = stage if stage.outputs else None
+        entries = [_on_z(net, a, c, columns, stage.size) for net, a, c, columns in entries]
         self.weights = FusedWeights.build(entries).astype(self.dtype)
         if not self.weights.all_finite():
             raise ValueError("a network's weights hold NaN or inf (a diverged training?); "
@@ -108,7 +133,19 @@ class Boundary:
         self.margins: dict[int, float] = {}
         self.notes: str | None = None
         self._numpy = NumpyKernel(self.weights)
-        self._numba = NumbaKernel(self.weights) if backend == "native" else None
+        if self.stage is not None:
+            if backend == "torch":
+                raise ValueError("backend 'torch' does not take networks on point "
+                                 "distances yet; use 'native' or 'numpy'")
+            self._numpy = PointsKernel(self.stage, self._numpy)
+        self._numba = None
+        if backend == "native":
+            try:
+                self._numba = NumbaKernel(self.weights, self.stage)
+            except ValueError:
+                if self.stage is None:
+                    raise
+                # networks on points without the native kernel: numpy serves them
         self._entry = None if self._numba is None else self._numba.entry
         if self._entry is not None:
             self._params, self._ints = self._numba.params, self._numba.ints
@@ -144,10 +181,10 @@ class Boundary:
                 source = os.path.join(os.path.dirname(folder), fallback[sm.number])
             # load_model names a missing file: only a declared mirror may lack one
             models[sm.number] = load_model(source, sm.number, robot)
-            if models[sm.number].method != "nn":
+            if models[sm.number].method not in NETWORKS:
                 raise ValueError(f"{source}: submodel {sm.number} is a "
                                  f"{models[sm.number].method} model; Boundary fuses "
-                                 f"networks (method nn) only")
+                                 f"networks (methods {', '.join(NETWORKS)}) only")
         own = {m.margin for k, m in models.items() if k not in fallback}
         if len(own) > 1:
             raise ValueError(f"{folder} mixes models of different margins {sorted(own)}")

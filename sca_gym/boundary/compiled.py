@@ -47,11 +47,13 @@ def _round_up(n: int, m: int) -> int:
     return -(-n // m) * m
 
 
-def pack(fw: FusedWeights) -> tuple[np.ndarray, np.ndarray]:
+def pack(fw: FusedWeights, stage=None) -> tuple[np.ndarray, np.ndarray]:
     """``(params, ints)``: every weight in one flat array of ``fw``'s dtype, and the
     sizes ``K, W, H1, H2, H3, J``, each submodel's number of used joints and their
     indices (K, W). Layers are stored input-major: ``w1t`` (K, W, H1) over the used
-    joints, ``w2t`` (K, H1, H2), ``w3t`` (K, H2, H3).
+    joints, ``w2t`` (K, H1, H2), ``w3t`` (K, H2, H3). Then the tables of the points
+    ``stage`` (:meth:`sca_gym.boundary.points.PointsStage.tables`; an empty one without
+    a stage): the networks' inputs are then ``z = [q, d]`` and ``J`` is q's length.
 
     Hidden widths are padded with zero neurons to multiples of :data:`LANES` (50-30-10
     becomes 56-32-16) and the used joints with zero-weight entries to a multiple of
@@ -70,9 +72,16 @@ def pack(fw: FusedWeights) -> tuple[np.ndarray, np.ndarray]:
     parts = (w1t, _pad(fw.b1, (k, p1)), _pad(fw.w2, (k, p2, p1)).transpose(0, 2, 1),
              _pad(fw.b2, (k, p2)), _pad(fw.w3, (k, p3, p2)).transpose(0, 2, 1),
              _pad(fw.b3, (k, p3)), _pad(fw.w, (k, p3)), fw.b)
-    params = np.concatenate([np.ascontiguousarray(a).ravel() for a in parts])
+    if stage is None:
+        from .points import EMPTY_TABLES
+
+        stage_ints, stage_floats, n_joints = EMPTY_TABLES[0], EMPTY_TABLES[1], n_joints
+    else:
+        stage_ints, stage_floats = stage.tables()
+        n_joints = stage.n_joints
+    params = np.concatenate([np.ascontiguousarray(a).ravel() for a in parts] + [stage_floats])
     ints = np.concatenate([[k, width, p1, p2, p3, n_joints], [len(u) for u in used],
-                           index.ravel()])
+                           index.ravel(), stage_ints])
     return np.ascontiguousarray(params, dtype=fw.w1.dtype), ints.astype(np.int64)
 
 

@@ -104,6 +104,24 @@ class BatchLayout:
                    c(fw.w[:, :, None]))
 
 
+class PointsKernel:
+    """A kernel of networks on ``z = [q, d(q)]`` (:mod:`.points`) seen as one on q: the
+    inputs go through the points stage, the gradient back through its chain rule."""
+
+    def __init__(self, stage, inner) -> None:
+        self.stage, self.inner = stage, inner
+
+    def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        gamma, out = self.batch(q[None], grad)
+        return gamma[0], None if out is None else out[0]
+
+    def batch(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        gamma, out = self.inner.batch(self.stage.z(q).astype(q.dtype), grad)
+        if out is None:
+            return gamma, None
+        return gamma, self.stage.chain_rule(q, out).astype(q.dtype)
+
+
 class NumpyKernel:
     def __init__(self, weights: FusedWeights) -> None:
         fw = self.fw = weights
@@ -207,12 +225,15 @@ class NumpyKernel:
 class NumbaKernel:
     """The compiled single-posture kernel (:mod:`sca_gym.boundary.compiled`)."""
 
-    def __init__(self, weights: FusedWeights) -> None:
+    def __init__(self, weights: FusedWeights, stage=None) -> None:
         from .compiled import MAX_WIDTH, kernels, pack
         from .native import entry as native_entry
 
+        if stage is not None and native_entry() is None:
+            raise ValueError("networks on point distances need the native kernel, which "
+                             "is not built here (or SCA_GYM_NATIVE=0)")
         self.fw = weights
-        self.params, self.ints = pack(weights)
+        self.params, self.ints = pack(weights, stage)
         if max(self.ints[1:5]) > MAX_WIDTH:  # the native kernel's work vectors
             raise ValueError(f"backend 'numba' takes layers of at most {MAX_WIDTH} neurons "
                              f"and joints, got {self.ints[1:5].tolist()}: use backend='numpy'")
@@ -221,7 +242,7 @@ class NumbaKernel:
         # built (a numba dispatch costs more than the kernel's own arithmetic).
         self.entry = native_entry() if "single_native" in kernels() else None
         self._gamma_batch = None
-        if self.entry is not None and self.params.dtype == np.float32:
+        if self.entry is not None and self.params.dtype == np.float32 and stage is None:
             from . import _native
 
             self._gamma_batch = _native.gamma_batch

@@ -52,7 +52,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
                         progress=not args.quiet, kernel_size=args.kernel_size,
-                        submodel=args.submodel)
+                        submodel=args.submodel, point_pairs=args.point_pairs)
     t = model.card["training"]
     print(f"submodel {args.submodel} ({args.method}): training accuracy "
           f"{t['train_accuracy']:.4f}, {t['seconds']:.0f} s; wrote {args.out}")
@@ -237,7 +237,12 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_pack)
     p = sub.add_parser("train", help="learn a submodel's boundary function Gamma")
     p.add_argument("--submodel", type=int, required=True)
-    p.add_argument("--method", choices=("nn", "svm", "sparse-svm"), default="nn")
+    p.add_argument("--method", choices=("nn", "nn-points", "svm", "sparse-svm"),
+                   default="nn", help="nn: the paper's network on the joints; nn-points: "
+                   "on the joints and the distances between points of the two limbs "
+                   "(submodels 1, 2, 3, 8); svm, sparse-svm: the kernel baselines")
+    p.add_argument("--point-pairs", nargs="+", metavar="PAIR", help="nn-points: the "
+                   "distances by name, e.g. 'l_hand:0|r_upper_arm' (default: all 169)")
     p.add_argument("--kernel-size", type=int, default=20000,
                    help="records the svm / sparse-svm is trained on")
     p.add_argument("--data", required=True, help="dataset folder or packed file")

@@ -23,9 +23,13 @@ from ..robot import ICub
 from ..submodels import submodel
 from .kernel import RBFExpansion
 from .network import Network
+from .points_network import PointsNetwork
 
 FORMAT = "sca-gym-model/1"
-METHODS = {"nn": Network, "svm": RBFExpansion, "sparse-svm": RBFExpansion}
+METHODS = {"nn": Network, "nn-points": PointsNetwork, "svm": RBFExpansion,
+           "sparse-svm": RBFExpansion}
+#: the methods Boundary fuses
+NETWORKS = ("nn", "nn-points")
 
 
 def weights_hash(arrays: dict[str, np.ndarray]) -> str:
@@ -51,7 +55,7 @@ class BoundaryModel:
     ``network`` is a :class:`Network` (method "nn") or an :class:`RBFExpansion`
     ("svm", "sparse-svm"); both map normalised features (N, dim) to Gamma (N,)."""
 
-    network: Network | RBFExpansion
+    network: Network | PointsNetwork | RBFExpansion
     card: dict = field(default_factory=dict)
 
     @property
@@ -94,13 +98,17 @@ def card_geometry(card: dict) -> str:
 
 
 def make_card(robot: ICub, number: int, margin: float, near: float, method: str,
-              network: Network | RBFExpansion) -> dict:
+              network: Network | PointsNetwork | RBFExpansion) -> dict:
     """The identity part of a model card; training and metrics are added later."""
     sm = submodel(number)
-    if method == "nn":
+    if method in NETWORKS:
         architecture = {"widths": list(network.widths), "activation": "tanh",
                         "gamma": "z_free - z_collided (positive = free)",
                         "input": "x = (q - lower) / (upper - lower), radians"}
+        if method == "nn-points":
+            architecture["input"] += (", then (d - distance_lo) / (distance_hi - "
+                                      "distance_lo) of the point distances d in metres")
+            architecture["point_pairs"] = network.points.names
     else:
         architecture = {"kind": "RBF expansion sum_i a_i exp(-g |x - c_i|^2) + b",
                         "centres": len(network.coef), "g": network.gamma_rbf,
@@ -177,7 +185,9 @@ def load_model(folder: str, number: int, robot: ICub | None = None) -> BoundaryM
                          f"differs: another model's file copied over it?); restore it or "
                          "retrain the model")
     try:
-        network = METHODS[card["method"]].from_arrays(arrays)
+        network = (PointsNetwork.from_arrays(arrays, number, robot)
+                   if card["method"] == "nn-points" else
+                   METHODS[card["method"]].from_arrays(arrays))
     except (ValueError, KeyError) as exc:
         raise ValueError(f"cannot read the model of submodel {number} in {folder}: "
                          f"{exc}") from exc

@@ -218,17 +218,21 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
                 margin: float | None = None, config: TrainConfig | None = None,
                 command: str | None = None, progress: bool = False,
                 kernel_size: int = 20000, hyper: dict | None = None,
-                submodel: int | None = None):
+                submodel: int | None = None, point_pairs: list[str] | None = None):
     """Train the boundary model of the dataset's submodel and (with ``out``) save it.
 
     Args:
         data_path: a dataset folder or packed file (:func:`sca_gym.dataset.load_dataset`).
         out: model folder; ``smNN.npz`` and ``smNN.json`` are written there.
-        method: "nn" (the paper's network), "svm" or "sparse-svm" (kernel baselines,
-            trained on ``kernel_size`` records; C and g from ``hyper`` or a grid search).
+        method: "nn" (the paper's network), "nn-points" (the network on joints and
+            point distances, :mod:`sca_gym.learning.points_network`), "svm" or
+            "sparse-svm" (kernel baselines, trained on ``kernel_size`` records; C and g
+            from ``hyper`` or a grid search).
         margin: collided threshold in metres (default: the dataset's).
         command: the command line recorded in the model card.
         submodel: when given, the dataset must be of this submodel.
+        point_pairs: for "nn-points", the distances by name
+            (:meth:`sca_gym.link_points.PointDistances.named`); default all 169.
     """
     from ..dataset import load_dataset
     from ..provenance import code_version
@@ -236,8 +240,8 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
     from .metrics import confusion
     from .model import BoundaryModel, make_card
 
-    if method not in ("nn", "svm", "sparse-svm"):
-        raise ValueError(f"unknown method {method!r}; use nn, svm or sparse-svm")
+    if method not in ("nn", "nn-points", "svm", "sparse-svm"):
+        raise ValueError(f"unknown method {method!r}; use nn, nn-points, svm or sparse-svm")
     data = load_dataset(data_path)
     if submodel is not None and data.config.submodel != submodel:
         raise ValueError(f"{data_path} holds a dataset of submodel {data.config.submodel}, "
@@ -247,9 +251,22 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
         raise ValueError(f"{data_path} was generated from other URDF/mesh files than the "
                          f"installed {robot.model_name}; regenerate it")
     collided, margin = collided_labels(data, margin)
-    if method == "nn":
+    if method in ("nn", "nn-points"):
         config = config or TrainConfig(seed=seed)
-        network, info = train_network(data.features, collided, config, progress=progress)
+        features, wrap = data.features, None
+        if method == "nn-points":
+            from ..link_points import PointDistances
+            from .points_network import PointsNetwork
+
+            pairs = None if point_pairs is None else PointDistances.named(
+                robot, data.config.submodel, list(point_pairs)).pairs
+            wrap = PointsNetwork.scaled_on(None, data.config.submodel, pairs,
+                                           data.features, robot)
+            features = wrap.inputs(data.features)
+        network, info = train_network(features, collided, config, progress=progress)
+        if wrap is not None:
+            wrap.network = network
+            network = wrap
         history = info.pop("history")
         info.update({"config": config.to_dict(), "final_val_loss": history[-1]["val_loss"],
                      "train_accuracy": confusion(collided, network.gamma(data.features))[

@@ -1,0 +1,233 @@
+"""The point-distance inputs of fused networks: ``z = [q, d(q)]``, and the chain rule back.
+
+A network on points (:class:`sca_gym.learning.points_network.PointsNetwork`) reads,
+besides its joint features, distances between points of two limbs
+(:mod:`sca_gym.link_points`). The fused kernels evaluate every network on
+``z = [q (J,), d (D,)]``, where ``d`` stacks the distances of each fused output that
+has them; a mirrored output takes its partner's distances at the mirror posture M(q).
+Since the distances' min-max scaling is affine, it folds into the first layer like the
+joints' normalisation (:func:`sca_gym.boundary.fused.feature_map`).
+
+Each output's distances come from two *limb chains*: the links from the root to a
+limb's points. A joint on a chain is either a feature of the network's submodel, read
+as ``theta = sign * q[index]`` (sign -1 for the joints the mirror map flips, index the
+mirrored joint), or frozen at 0, as in the training postures.
+
+Gradient. With ``g = dGamma_k/dd`` and ``u`` the unit vector from point b to point a
+of a distance, a force ``f = g u`` acts on a and ``-f`` on b. A joint j with world axis
+``w_j`` through ``o_j`` turns every point beyond it, so
+
+    dGamma_k/dtheta_j = w_j . sum_{p beyond j} (p - o_j) x f_p = w_j . (M - o_j x F),
+
+with ``F = sum f_p`` and ``M = sum p x f_p`` accumulated from the distal links back to
+the root: one sweep per chain, whatever the number of distances.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..batch_kinematics import BatchForwardKinematics
+from ..joints import MIRROR_FLIPPED, mirror_name
+from ..link_points import PointDistances
+from ..robot import ICub
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Links from the root to one limb's points, with the points on them.
+
+    Attributes:
+        parent: (F,) index of each link's parent in the chain, -1 for the root.
+        origin: (F, 4, 4) the joint's fixed ``<origin>`` from the parent.
+        axis: (F, 3) unit joint axis in the link frame.
+        index: (F,) the q entry a joint reads, -1 for a fixed or frozen joint.
+        sign: (F,) +1 or -1: ``theta = sign * q[index]``.
+        point_link: (P,) the link each point is fixed in.
+        point_local: (P, 3) metres, in that link's frame.
+    """
+
+    parent: np.ndarray
+    origin: np.ndarray
+    axis: np.ndarray
+    index: np.ndarray
+    sign: np.ndarray
+    point_link: np.ndarray
+    point_local: np.ndarray
+
+    @classmethod
+    def of_points(cls, robot: ICub, points, features: np.ndarray, mirrored: bool) -> Chain:
+        """The chain of ``points`` (LimbPoint tuple) whose joints in ``features`` (q
+        indices of the network's submodel) move; read at M(q) when ``mirrored``."""
+        fk = BatchForwardKinematics(robot, sorted({p.frame for p in points}))
+        names = [c[0] for c in fk.chain]
+        index, sign = [], []
+        for _, _, _, _, j in fk.chain:
+            if j < 0 or j not in set(features.tolist()):
+                index.append(-1), sign.append(1.0)
+                continue
+            name = robot.joint_names[j]
+            if mirrored:  # M(q)[j] = -q[mirror(j)] for the flipped joints, else q[mirror(j)]
+                index.append(robot.joint_names.index(mirror_name(name)))
+                sign.append(-1.0 if name in MIRROR_FLIPPED else 1.0)
+            else:
+                index.append(j), sign.append(1.0)
+        return cls(np.array([c[1] for c in fk.chain]), np.array([c[2] for c in fk.chain]),
+                   np.array([c[3] for c in fk.chain]), np.array(index), np.array(sign),
+                   np.array([names.index(p.frame) for p in points]),
+                   np.array([p.local for p in points], dtype=np.float64))
+
+    def key(self) -> bytes:
+        return b"".join(np.ascontiguousarray(a).tobytes() for a in (
+            self.parent, self.origin, self.axis, self.index, self.sign, self.point_link,
+            self.point_local))
+
+    def frames(self, q: np.ndarray) -> np.ndarray:
+        """(N, F, 4, 4) world poses of the chain's links for postures (N, J)."""
+        n = len(q)
+        out = np.empty((n, len(self.parent), 4, 4))
+        for i, (parent, origin, axis, j, s) in enumerate(zip(
+                self.parent, self.origin, self.axis, self.index, self.sign, strict=True)):
+            base = np.broadcast_to(origin, (n, 4, 4)) if parent < 0 else out[:, parent] @ origin
+            if j < 0:
+                out[:, i] = base
+                continue
+            theta = s * q[:, j]
+            k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                          [-axis[1], axis[0], 0.0]])
+            rot = np.tile(np.eye(4), (n, 1, 1))
+            rot[:, :3, :3] += (np.sin(theta)[:, None, None] * k
+                               + (1.0 - np.cos(theta))[:, None, None] * (k @ k))
+            out[:, i] = base @ rot
+        return out
+
+    def points(self, frames: np.ndarray) -> np.ndarray:
+        """(N, P, 3) world points from the chain's frames."""
+        f = frames[:, self.point_link]
+        return np.einsum("npij,pj->npi", f[:, :, :3, :3], self.point_local) + f[:, :, :3, 3]
+
+    def torques(self, frames: np.ndarray, points: np.ndarray, force: np.ndarray,
+                grad: np.ndarray) -> None:
+        """Add ``w_j . (M - o_j x F)`` of the point forces (N, P, 3) into grad (N, J)."""
+        n, f_count = len(frames), len(self.parent)
+        big_f = np.zeros((n, f_count, 3))
+        big_m = np.zeros((n, f_count, 3))
+        np.add.at(big_f, (slice(None), self.point_link), force)
+        np.add.at(big_m, (slice(None), self.point_link), np.cross(points, force))
+        for i in range(f_count - 1, -1, -1):
+            if self.index[i] >= 0:
+                w = frames[:, i, :3, :3] @ self.axis[i]
+                o = frames[:, i, :3, 3]
+                grad[:, self.index[i]] += self.sign[i] * np.einsum(
+                    "ni,ni->n", w, big_m[:, i] - np.cross(o, big_f[:, i]))
+            if self.parent[i] >= 0:
+                big_f[:, self.parent[i]] += big_f[:, i]
+                big_m[:, self.parent[i]] += big_m[:, i]
+
+
+#: the tables of no stage, as :func:`sca_gym.boundary.compiled.pack` appends them
+EMPTY_TABLES = (np.zeros(5, dtype=np.int64), np.zeros(0))
+
+
+@dataclass(frozen=True)
+class PointsOutput:
+    """The distances of one fused output: chains ``a`` and ``b`` (indices into the
+    stage's chains), point ``pairs`` (D, 2) and where they start in z."""
+
+    output: int
+    a: int
+    b: int
+    pairs: np.ndarray
+    offset: int
+
+
+class PointsStage:
+    """``z = [q, d(q)]`` for the fused outputs with point inputs, and the chain rule."""
+
+    def __init__(self, robot: ICub, n_joints: int) -> None:
+        self.robot = robot
+        self.n_joints = n_joints
+        self.chains: list[Chain] = []
+        self.outputs: list[PointsOutput] = []
+        self._keys: dict[bytes, int] = {}
+
+    @property
+    def size(self) -> int:
+        """Length of z."""
+        return self.n_joints + sum(len(o.pairs) for o in self.outputs)
+
+    def _chain(self, chain: Chain) -> int:
+        key = chain.key()
+        if key not in self._keys:  # chains shared between outputs are computed once
+            self._keys[key] = len(self.chains)
+            self.chains.append(chain)
+        return self._keys[key]
+
+    def add(self, output: int, distances: PointDistances, features: np.ndarray,
+            mirrored: bool) -> slice:
+        """Add the distances of fused output ``output``; returns their columns in z."""
+        offset = self.size
+        a, b = (self._chain(Chain.of_points(self.robot, pts, features, mirrored))
+                for pts in (distances.a, distances.b))
+        self.outputs.append(PointsOutput(output, a, b, distances.pairs.copy(), offset))
+        return slice(offset, offset + len(distances.pairs))
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(ints, floats)`` of the native kernel (layout in ``_native_points.h``)."""
+        head, chains, frames, pframe, outs, pairs = [], [], [], [], [], []
+        geometry, local = [], []
+        n_frames = n_points = n_pairs = 0
+        for c in self.chains:
+            chains.append((n_frames, len(c.parent), n_points, len(c.point_link)))
+            for parent, origin, axis, j, s in zip(c.parent, c.origin, c.axis, c.index,
+                                                  c.sign, strict=True):
+                frames.append((parent + n_frames if parent >= 0 else -1, j, int(s)))
+                geometry.append(np.concatenate([origin[:3].ravel(), axis]))
+            pframe.extend(c.point_link + n_frames)
+            local.append(c.point_local.ravel())
+            n_frames += len(c.parent)
+            n_points += len(c.point_link)
+        for o in self.outputs:
+            outs.append((o.output, o.a, o.b, o.offset, len(o.pairs), n_pairs))
+            pairs.append(o.pairs.ravel())
+            n_pairs += len(o.pairs)
+        head = [len(self.chains), len(self.outputs), n_frames, n_points, n_pairs]
+        ints = np.concatenate([np.asarray(head), np.ravel(chains), np.ravel(frames),
+                               np.asarray(pframe), np.ravel(outs), *pairs]).astype(np.int64)
+        return ints, np.concatenate([np.ravel(geometry), *local])
+
+    def _evaluate(self, q: np.ndarray):
+        frames = [c.frames(q) for c in self.chains]
+        return frames, [c.points(f) for c, f in zip(self.chains, frames, strict=True)]
+
+    def z(self, q: np.ndarray) -> np.ndarray:
+        """(N, size) inputs of postures q (N, J)."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        out = np.empty((len(q), self.size))
+        out[:, :self.n_joints] = q
+        _, points = self._evaluate(q)
+        for o in self.outputs:
+            pa, pb = points[o.a][:, o.pairs[:, 0]], points[o.b][:, o.pairs[:, 1]]
+            out[:, o.offset:o.offset + len(o.pairs)] = np.linalg.norm(pa - pb, axis=-1)
+        return out
+
+    def chain_rule(self, q: np.ndarray, grad_z: np.ndarray) -> np.ndarray:
+        """dGamma/dq (N, K, J) from dGamma/dz (N, K, size) at postures q (N, J)."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
+        out = np.array(grad_z[..., :self.n_joints], dtype=np.float64)
+        if not self.outputs:
+            return out
+        frames, points = self._evaluate(q)
+        for o in self.outputs:
+            pa, pb = points[o.a][:, o.pairs[:, 0]], points[o.b][:, o.pairs[:, 1]]
+            diff = pa - pb
+            u = diff / np.maximum(np.linalg.norm(diff, axis=-1, keepdims=True), 1e-12)
+            f = grad_z[:, o.output, o.offset:o.offset + len(o.pairs), None] * u  # (N, D, 3)
+            for chain, side, sign in ((o.a, 0, 1.0), (o.b, 1, -1.0)):
+                force = np.zeros((len(q), len(self.chains[chain].point_link), 3))
+                np.add.at(force, (slice(None), o.pairs[:, side]), sign * f)
+                self.chains[chain].torques(frames[chain], points[chain], force,
+                                           out[:, o.output])
+        return out

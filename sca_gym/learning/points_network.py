@@ -1,0 +1,134 @@
+"""The paper's network on joints and point distances (method ``nn-points``).
+
+The inputs are the submodel's normalised joint features ``x`` (dim,) and the distances
+``d`` (D,) between points of its two limbs at the posture of ``x``
+(:mod:`sca_gym.link_points`), min-max scaled on the training records:
+
+    Gamma(x) = N([x, (d(q(x)) - d_lo) / (d_hi - d_lo)]),   q(x) = lower + x (upper - lower)
+
+on the submodel's joints, the others at 0, with ``N`` the tanh network of
+:mod:`sca_gym.learning.network`. Like a plain network it maps features (N, dim) to
+Gamma (N,); the fused kernels compute ``d`` themselves (:mod:`sca_gym.boundary.points`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..link_points import PointDistances
+from ..robot import ICub
+from ..submodels import submodel
+from .network import Network
+
+#: records per chunk of forward kinematics (memory: ~2 kB a record)
+CHUNK = 50_000
+
+
+@dataclass
+class PointsNetwork:
+    """A :class:`Network` on ``[x, scaled d]`` for one limb-versus-limb submodel.
+
+    Attributes:
+        network: the tanh network, ``dim + D`` inputs.
+        number: the submodel (1, 2, 3 or 8: two limbs).
+        pairs: (D, 2) point pairs (:class:`~sca_gym.link_points.PointDistances`).
+        d_lo, d_hi: (D,) metres, the scaling of the distances.
+    """
+
+    network: Network
+    number: int
+    pairs: np.ndarray
+    d_lo: np.ndarray
+    d_hi: np.ndarray
+    robot: ICub | None = None
+
+    @classmethod
+    def scaled_on(cls, network: Network | None, number: int, pairs: np.ndarray | None,
+                  x: np.ndarray, robot: ICub) -> PointsNetwork:
+        """With the scaling of the distances measured on features ``x`` (N, dim)."""
+        points = PointDistances.of_submodel(robot, number, pairs)
+        empty = cls(network, number, points.pairs, np.zeros(len(points.pairs)),
+                    np.ones(len(points.pairs)), robot)
+        d = empty.distances(x)
+        lo, hi = d.min(axis=0), d.max(axis=0)
+        if (hi - lo < 1e-6).any():
+            raise ValueError("a point distance is constant over the records; drop its pair")
+        return cls(network, number, points.pairs, lo, hi, robot)
+
+    @cached_property
+    def points(self) -> PointDistances:
+        return PointDistances.of_submodel(self._robot, self.number, self.pairs)
+
+    @property
+    def _robot(self) -> ICub:
+        if self.robot is None:
+            self.robot = ICub()
+        return self.robot
+
+    @property
+    def dim(self) -> int:
+        return submodel(self.number).dim
+
+    @property
+    def n_distances(self) -> int:
+        return len(self.pairs)
+
+    @property
+    def n_parameters(self) -> int:
+        return self.network.n_parameters + 2 * self.n_distances
+
+    @property
+    def widths(self) -> tuple[int, ...]:
+        return self.network.widths
+
+    def distances(self, x: np.ndarray) -> np.ndarray:
+        """(N, D) metres at the postures of features x (N, dim)."""
+        sm, robot = submodel(self.number), self._robot
+        lo, hi = robot.lower[sm.features], robot.upper[sm.features]
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        q = np.zeros((len(x), robot.n_joints))
+        q[:, sm.features] = lo + x * (hi - lo)
+        return self.points.distances(robot, q)
+
+    def inputs(self, x: np.ndarray) -> np.ndarray:
+        """The network's inputs ``[x, scaled d]`` (N, dim + D), float32."""
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        out = np.empty((len(x), self.dim + self.n_distances), dtype=np.float32)
+        for s in range(0, len(x), CHUNK):
+            part = x[s:s + CHUNK]
+            out[s:s + CHUNK, :self.dim] = part
+            out[s:s + CHUNK, self.dim:] = (self.distances(part) - self.d_lo) / (
+                self.d_hi - self.d_lo)
+        return out
+
+    def gamma(self, x: np.ndarray) -> np.ndarray:
+        """Gamma (N,) of features (N, dim)."""
+        return np.concatenate([self.network.gamma(self.inputs(x[s:s + CHUNK]))
+                               for s in range(0, max(len(x), 1), CHUNK)])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {**self.network.arrays(), "point_pairs": self.pairs.astype(np.int64),
+                "distance_lo": self.d_lo, "distance_hi": self.d_hi}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, number: int, robot: ICub | None = None
+                    ) -> PointsNetwork:
+        missing = {"point_pairs", "distance_lo", "distance_hi"} - set(arrays)
+        if missing:
+            raise ValueError(f"a points network needs the arrays {sorted(missing)}")
+        network = Network.from_arrays({k: v for k, v in arrays.items()
+                                       if k[0] in "Wb" and k[1:].isdigit()})
+        pairs = np.asarray(arrays["point_pairs"], dtype=np.int64)
+        lo, hi = (np.asarray(arrays[k], dtype=np.float64) for k in ("distance_lo",
+                                                                     "distance_hi"))
+        d = len(pairs)
+        if pairs.shape != (d, 2) or lo.shape != (d,) or hi.shape != (d,) or (hi <= lo).any():
+            raise ValueError(f"point pairs {pairs.shape} and distance ranges {lo.shape}, "
+                             f"{hi.shape} do not match")
+        if network.dim != submodel(number).dim + d:
+            raise ValueError(f"the network has {network.dim} inputs, expected "
+                             f"{submodel(number).dim} joints + {d} distances")
+        return cls(network, number, pairs, lo, hi, robot)
