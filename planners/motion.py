@@ -59,10 +59,17 @@ def _interval(center, radius):
 
 
 class BoxLipschitz:
-    """Directional Lipschitz bounds of all K networks over boxes of postures."""
+    """Directional Lipschitz bounds of all K networks over boxes of postures.
 
-    def __init__(self, weights: FusedWeights) -> None:
+    Networks on point distances (``stage``, :mod:`sca_gym.boundary.points`) read
+    ``z = [q, d(q)]``: over the box a distance lies within ``d(centre) +- L r`` and
+    moves along u at most ``L |u|`` (``L``: the stage's lever bounds), which enter the
+    first layer in absolute value."""
+
+    def __init__(self, weights: FusedWeights, stage=None) -> None:
         self.w = weights
+        self.stage = stage
+        self.lever = None if stage is None else stage.lever_bounds()
         self.abs1 = np.abs(weights.w1)
         self.abs2 = np.abs(weights.w2)
         self.abs3 = np.abs(weights.w3)
@@ -74,8 +81,15 @@ class BoxLipschitz:
         self.evaluations += 1
         w = self.w
         c, r = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        z1c = w.w1 @ c + w.b1
-        z1r = self.abs1 @ r
+        if self.stage is None:
+            z1c = w.w1 @ c + w.b1
+            z1r = self.abs1 @ r
+            v = np.abs(w.w1 @ u)
+        else:
+            n = len(c)
+            z1c = w.w1 @ self.stage.z(c)[0] + w.b1
+            z1r = self.abs1 @ np.concatenate([r, self.lever @ r])
+            v = np.abs(w.w1[:, :, :n] @ u) + self.abs1[:, :, n:] @ (self.lever @ np.abs(u))
         s1 = _tanh_slope_bound(z1c, z1r)
         h1c, h1r = _interval(z1c, z1r)
         z2c = np.einsum("kij,kj->ki", w.w2, h1c) + w.b2
@@ -85,7 +99,7 @@ class BoxLipschitz:
         z3c = np.einsum("kij,kj->ki", w.w3, h2c) + w.b3
         z3r = np.einsum("kij,kj->ki", self.abs3, h2r)
         s3 = _tanh_slope_bound(z3c, z3r)
-        v = s1 * np.abs(w.w1 @ u)
+        v = s1 * v
         v = s2 * np.einsum("kij,kj->ki", self.abs2, v)
         v = s3 * np.einsum("kij,kj->ki", self.abs3, v)
         return np.einsum("ki,ki->k", self.absw, v)
@@ -102,7 +116,7 @@ class SegmentCertifier:
 
     def __init__(self, validity, min_length: float = 1e-3) -> None:
         self.validity = validity
-        self.bound = BoxLipschitz(validity.boundary.weights)
+        self.bound = BoxLipschitz(validity.boundary.weights, validity.boundary.stage)
         self.min_length = min_length
         self.gamma_evaluations = 0
         self.segments = 0
@@ -112,7 +126,7 @@ class SegmentCertifier:
         boundary = validity.boundary
         self.native = native.certifier()
         if self.native is not None:
-            self._packed = pack(boundary.weights.astype(np.float64))
+            self._packed = pack(boundary.weights.astype(np.float64), boundary.stage)
             self._rows = np.asarray(validity.rows, dtype=np.int64)
             self._slack = FLOAT32_SLACK if boundary.dtype == np.float32 else 0.0
 

@@ -138,7 +138,7 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
         return 0;
     }
     if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 2 * D ||
-        PyArray_SIZE(p) != params + 15 * F + 3 * P) {
+        PyArray_SIZE(p) != params + 15 * F + 3 * P + D * J) {
         PyErr_SetString(PyExc_TypeError,
                         "params and ints are not a packing of compiled.pack (sizes differ)");
         return 0;

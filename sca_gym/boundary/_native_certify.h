@@ -45,10 +45,13 @@ static inline double cert_tanh(double v) {
     return p / q;
 }
 
-/* Gamma_k at x (J,) and, over the box c +- r (J,), the bound L_k on |dGamma_k . u|. */
+/* Gamma_k at x and, over the box c +- r, the bound L_k on |dGamma_k . u|: all indexed
+ * like the networks' inputs z = [q, d] (J joints, then the point distances). For a
+ * distance, u holds the bound on |dd/ds| (not a signed rate), added in absolute value. */
 static void certify_submodel(const double *p, const int64_t *iv, int k, const double *x,
                              const double *c, const double *r, const double *u,
                              double *gamma, double *bound) {
+    const int64_t J = iv[5];
     const int K = (int)iv[0], W = (int)iv[1], n1 = (int)iv[2], n2 = (int)iv[3],
               n3 = (int)iv[4];
     const int64_t *used = iv + 6 + K + (int64_t)k * W;
@@ -60,17 +63,26 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
     double h[MAX_WIDTH], zc[MAX_WIDTH], zr[MAX_WIDTH], v[MAX_WIDTH], hc[MAX_WIDTH],
         hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH];
     /* layer 1: the point, the box and the direction at once */
-    for (int o = 0; o < n1; o++) h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0;
+    for (int o = 0; o < n1; o++) h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0;
     for (int t = 0; t < W; t++) {
         const double xt = x[used[t]], ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
         const double *row = w1 + (long)t * n1;
-        for (int o = 0; o < n1; o++) {
-            h[o] += row[o] * xt;
-            zc[o] += row[o] * ct;
-            zr[o] += fabs(row[o]) * rt;
-            v[o] += row[o] * ut;
-        }
+        if (used[t] < J)
+            for (int o = 0; o < n1; o++) {
+                h[o] += row[o] * xt;
+                zc[o] += row[o] * ct;
+                zr[o] += fabs(row[o]) * rt;
+                v[o] += row[o] * ut;
+            }
+        else
+            for (int o = 0; o < n1; o++) {
+                h[o] += row[o] * xt;
+                zc[o] += row[o] * ct;
+                zr[o] += fabs(row[o]) * rt;
+                vn[o] += fabs(row[o]) * ut;
+            }
     }
+    for (int o = 0; o < n1; o++) v[o] = fabs(v[o]) + vn[o];
     const int widths[3] = {n1, n2, n3};
     const double *ws[2] = {w2, w3}, *bs[2] = {b2, b3};
     for (int layer = 0; layer < 3; layer++) {
@@ -110,12 +122,25 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
 static int certify_segment(const double *q1, const double *q2, const double *p,
                            const int64_t *iv, const int64_t *rows, int n_rows,
                            const double *margins, double min_length, long *evaluations) {
-    const int J = (int)iv[5];
-    double delta[MAX_WIDTH], u[MAX_WIDTH], x[MAX_WIDTH], c[MAX_WIDTH], r[MAX_WIDTH];
+    const int J = (int)iv[5], K = (int)iv[0], W = (int)iv[1];
+    const int64_t n1 = iv[2], n2 = iv[3], n3 = iv[4];
+    /* the points stage (_native_points.h): z = [q, d(q)]; over a box of half-widths r a
+     * distance moves at most (L r)_i, and along u at most (L |u|)_i per unit length */
+    const int64_t *st = iv + 6 + K + (int64_t)K * W;
+    const int O = (int)st[1], D = (int)st[4];
+    const double *sp = p + K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1),
+                 *lever = sp + 15 * st[2] + 3 * st[3];
+    double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z];
+    double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
+        pts[O ? 3 * MAX_STAGE_POINTS : 1];
     double length = 0.0;
     for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
     length = sqrt(length);
     for (int j = 0; j < J; j++) u[j] = length > 0.0 ? delta[j] / length : 0.0;
+    for (int i = 0; i < D; i++) {
+        u[J + i] = 0.0;
+        for (int j = 0; j < J; j++) u[J + i] += lever[(long)i * J + j] * fabs(u[j]);
+    }
     double stack_a[CERTIFY_STACK], stack_b[CERTIFY_STACK];
     uint64_t stack_mask[CERTIFY_STACK];
     int top = 0;
@@ -131,6 +156,14 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             x[j] = q1[j] + m * delta[j];
             c[j] = 0.5 * (qa + qb);
             r[j] = 0.5 * fabs(qb - qa);
+        }
+        if (O) {
+            points_forward_f64(x, st, sp, fr, wax, pts, x);
+            points_forward_f64(c, st, sp, fr, wax, pts, c);
+            for (int i = 0; i < D; i++) {
+                r[J + i] = 0.0;
+                for (int j = 0; j < J; j++) r[J + i] += lever[(long)i * J + j] * r[j];
+            }
         }
         ++*evaluations;
         const double piece = (b - a) * length;
@@ -164,11 +197,6 @@ static PyObject *py_certify(PyObject *self, PyObject *const *args, Py_ssize_t na
     if (!type) return NULL;
     if (type != NPY_FLOAT64) {
         PyErr_SetString(PyExc_TypeError, "certify takes float64 packed weights");
-        return NULL;
-    }
-    if (has_points(args[3])) { /* its interval bounds are on the joints' boxes */
-        PyErr_SetString(PyExc_ValueError, "certify takes networks on the joints alone; "
-                                          "these read point distances");
         return NULL;
     }
     const int64_t *iv = (const int64_t *)PyArray_DATA((PyArrayObject *)args[3]);

@@ -9,7 +9,8 @@
  *           P (frame); outputs O x 6 (fused output k, chain a, chain b, z offset, pairs,
  *           first pair); pairs D x 2 (point of chain a, point of chain b, chain-local).
  *   params: frames F x 15 (the joint origin's rotation rows and translation, 3 x 4, then
- *           the unit axis); points P x 3 (metres, in their frame).
+ *           the unit axis); points P x 3 (metres, in their frame); the lever bounds
+ *           D x J, |dd_i/dq_j| <= L_ij (points.py), for the certifier.
  * A chain's frames and points are contiguous and its frames' parents lie inside it. */
 
 #define PFWD CAT(points_forward, SUF)
@@ -24,8 +25,8 @@ INLINE T COS(T v) { return sizeof(T) == 4 ? cosf((float)v) : cos((double)v); }
 
 /* World poses fr (F x 12: rotation rows, translation), world joint axes wax (F x 3),
  * world points pts (P x 3), and the distances into z[J ...]. */
-static void PFWD(const T *restrict q, const int64_t *restrict st, const T *restrict sp,
-                 T *restrict fr, T *restrict wax, T *restrict pts, T *restrict z) {
+static void PFWD(const T *q, const int64_t *restrict st, const T *restrict sp,
+                 T *restrict fr, T *restrict wax, T *restrict pts, T *z) {
     const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
     const int64_t *frames = st + 5 + 4 * C, *pframe = frames + 3 * F, *outs = pframe + P,
                   *pairs = outs + 6 * O, *chains = st + 5;

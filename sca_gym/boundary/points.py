@@ -174,6 +174,25 @@ class PointsStage:
         self.outputs.append(PointsOutput(output, a, b, distances.pairs.copy(), offset))
         return slice(offset, offset + len(distances.pairs))
 
+    def lever_bounds(self) -> np.ndarray:
+        """``L`` (D, J) with ``|dd_i/dq_j| <= L_ij`` everywhere: a joint turns a point
+        at most as fast as the point is far from its axis, and that distance is at most
+        the lengths of the links between (the fixed origins' translations) plus the
+        point's offset in its link. So over a box of postures of half-widths r, d_i
+        lies within ``d_i(centre) +- (L r)_i`` (the planners' certificates)."""
+        out = np.zeros((self.size - self.n_joints, self.n_joints))
+        for o in self.outputs:
+            for side, chain in ((0, self.chains[o.a]), (1, self.chains[o.b])):
+                for i, p in enumerate(o.pairs[:, side]):
+                    f = chain.point_link[p]
+                    reach = float(np.linalg.norm(chain.point_local[p]))
+                    while f >= 0:  # from the point's link back to the root
+                        if chain.index[f] >= 0:
+                            out[o.offset - self.n_joints + i, chain.index[f]] += reach
+                        reach += float(np.linalg.norm(chain.origin[f][:3, 3]))
+                        f = chain.parent[f]
+        return out
+
     def tables(self) -> tuple[np.ndarray, np.ndarray]:
         """``(ints, floats)`` of the native kernel (layout in ``_native_points.h``)."""
         head, chains, frames, pframe, outs, pairs = [], [], [], [], [], []
@@ -196,7 +215,7 @@ class PointsStage:
         head = [len(self.chains), len(self.outputs), n_frames, n_points, n_pairs]
         ints = np.concatenate([np.asarray(head), np.ravel(chains), np.ravel(frames),
                                np.asarray(pframe), np.ravel(outs), *pairs]).astype(np.int64)
-        return ints, np.concatenate([np.ravel(geometry), *local])
+        return ints, np.concatenate([np.ravel(geometry), *local, self.lever_bounds().ravel()])
 
     def _evaluate(self, q: np.ndarray):
         frames = [c.frames(q) for c in self.chains]
