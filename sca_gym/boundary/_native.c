@@ -44,6 +44,50 @@
 #define CLONES
 #endif
 
+/* Whether the points stage's tables (_native_points.h) index inside their arrays: one
+ * branch-free pass, which the single-posture kernel makes on every call (numba callers
+ * reach it without an entry point's check). */
+static inline __attribute__((always_inline)) int stage_ok(const int64_t *st, int64_t J,
+                                                          int64_t K) {
+    const int64_t C = st[0], O = st[1], F = st[2], P = st[3], D = st[4];
+    if (C < 0 || O < 0 || O > K || F < 0 || F > MAX_STAGE_FRAMES || P < 0 ||
+        P > MAX_STAGE_POINTS || D < 0 || J + D > MAX_Z)
+        return 0;
+    const int64_t *chains = st + 5, *frames = chains + 4 * C, *pframe = frames + 3 * F,
+                  *outs = pframe + P, *pairs = outs + 6 * O;
+    uint64_t bad = 0;
+    for (int64_t c = 0; c < C; c++) {
+        const int64_t *e = chains + 4 * c;
+        bad |= ((uint64_t)e[0] >= (uint64_t)F) | (e[1] < 1) |
+               ((uint64_t)e[1] > (uint64_t)(F - e[0])) | ((uint64_t)e[2] > (uint64_t)P) |
+               ((uint64_t)e[3] > (uint64_t)(P - e[2]));
+        if (bad) return 0;
+        bad |= frames[3 * e[0]] != -1; /* a path: each link's parent the one before */
+        for (int64_t f = e[0] + 1; f < e[0] + e[1]; f++) bad |= frames[3 * f] != f - 1;
+        for (int64_t i = e[2]; i < e[2] + e[3]; i++) /* points on its links, sorted */
+            bad |= (pframe[i] < e[0]) | (pframe[i] >= e[0] + e[1]) |
+                   ((i > e[2]) && (pframe[i] < pframe[i - 1]));
+    }
+    for (int64_t f = 0; f < F; f++) /* a joint inside q, a sign of +-1 */
+        bad |= ((uint64_t)(frames[3 * f + 1] + 1) > (uint64_t)J) |
+               ((uint64_t)(frames[3 * f + 2] + 1) > 2) | (frames[3 * f + 2] == 0);
+    for (int64_t i = 0; i < P; i++) bad |= (uint64_t)pframe[i] >= (uint64_t)F;
+    int64_t seen = 0;
+    for (int64_t o = 0; o < O; o++) { /* the outputs' distances in order in z */
+        const int64_t *e = outs + 6 * o;
+        bad |= ((uint64_t)e[0] >= (uint64_t)K) | ((uint64_t)e[1] >= (uint64_t)C) |
+               ((uint64_t)e[2] >= (uint64_t)C) | (e[3] != J + seen) | (e[5] != seen) |
+               ((uint64_t)e[4] > (uint64_t)(D - seen));
+        if (bad) return 0;
+        const uint64_t na = (uint64_t)chains[4 * e[1] + 3], nb = (uint64_t)chains[4 * e[2] + 3];
+        for (int64_t i = 0; i < e[4]; i++)
+            bad |= ((uint64_t)pairs[2 * (seen + i)] >= na) |
+                   ((uint64_t)pairs[2 * (seen + i) + 1] >= nb);
+        seen += e[4];
+    }
+    return !bad && seen == D;
+}
+
 #if defined(__clang__)
 #define SHUF2(x, y, ...) __builtin_shufflevector(x, y, __VA_ARGS__)
 #else
@@ -138,41 +182,16 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
         return 0;
     }
     if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 2 * D ||
-        PyArray_SIZE(p) != params + 15 * F + 3 * P + D * J) {
+        PyArray_SIZE(p) != params + 33 * F + 3 * P + D * J) {
         PyErr_SetString(PyExc_TypeError,
                         "params and ints are not a packing of compiled.pack (sizes differ)");
         return 0;
     }
-    const int64_t *chains = st + 5, *frames = chains + 4 * C, *pframe = frames + 3 * F,
-                  *outs = pframe + P, *pairs = outs + 6 * O;
-    int bad = 0;
-    for (int64_t c = 0; c < C; c++) {
-        const int64_t *e = chains + 4 * c;
-        bad |= e[0] < 0 || e[1] < 1 || e[0] + e[1] > F || e[2] < 0 || e[3] < 0 ||
-               e[2] + e[3] > P;
-        for (int64_t f = e[0]; !bad && f < e[0] + e[1]; f++)
-            bad |= frames[3 * f] < -1 || frames[3 * f] >= f ||
-                   (frames[3 * f] >= 0 && frames[3 * f] < e[0]) || frames[3 * f + 1] < -1 ||
-                   frames[3 * f + 1] >= J || (frames[3 * f + 2] != 1 && frames[3 * f + 2] != -1);
-        for (int64_t i = e[2]; !bad && i < e[2] + e[3]; i++)
-            bad |= pframe[i] < e[0] || pframe[i] >= e[0] + e[1];
-    }
-    int64_t pairs_seen = 0;
-    for (int64_t o = 0; !bad && o < O; o++) {
-        const int64_t *e = outs + 6 * o;
-        bad |= e[0] < 0 || e[0] >= K || e[1] < 0 || e[1] >= C || e[2] < 0 || e[2] >= C ||
-               e[3] < J || e[4] < 0 || e[3] + e[4] > J + D || e[5] != pairs_seen;
-        for (int64_t i = 0; !bad && i < e[4]; i++)
-            bad |= pairs[2 * (e[5] + i)] < 0 || pairs[2 * (e[5] + i)] >= chains[4 * e[1] + 3] ||
-                   pairs[2 * (e[5] + i) + 1] < 0 ||
-                   pairs[2 * (e[5] + i) + 1] >= chains[4 * e[2] + 3];
-        pairs_seen += e[4];
-    }
-    if (bad || pairs_seen != D) {
+    if (!indices) return 1; /* the single-posture kernel checks them as it reads them */
+    if (!stage_ok(st, J, K)) {
         PyErr_SetString(PyExc_ValueError, "packed ints: a points-stage index is out of range");
         return 0;
     }
-    if (!indices) return 1; /* the single-posture kernel checks them as it reads them */
     for (int64_t k = 0; k < K; k++)
         if (iv[6 + k] < 0 || iv[6 + k] > W) {
             PyErr_SetString(PyExc_ValueError, "packed ints: a used-joint count exceeds W");

@@ -129,10 +129,10 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     const int64_t *st = iv + 6 + K + (int64_t)K * W;
     const int O = (int)st[1], D = (int)st[4];
     const double *sp = p + K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1),
-                 *lever = sp + 15 * st[2] + 3 * st[3];
+                 *lever = sp + 33 * st[2] + 3 * st[3];
     double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z];
     double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
-        pts[O ? 3 * MAX_STAGE_POINTS : 1];
+        pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 3 * MAX_Z : 1];
     double length = 0.0;
     for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
     length = sqrt(length);
@@ -158,8 +158,8 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             r[j] = 0.5 * fabs(qb - qa);
         }
         if (O) {
-            points_forward_f64(x, st, sp, fr, wax, pts, x);
-            points_forward_f64(c, st, sp, fr, wax, pts, c);
+            points_forward_f64(x, J, st, sp, fr, wax, pts, ud, x);
+            points_forward_f64(c, J, st, sp, fr, wax, pts, ud, c);
             for (int i = 0; i < D; i++) {
                 r[J + i] = 0.0;
                 for (int j = 0; j < J; j++) r[J + i] += lever[(long)i * J + j] * r[j];

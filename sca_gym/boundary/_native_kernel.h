@@ -121,7 +121,7 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         if (!isfinite(q[t])) return 0;
     if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
     const int O = (int)st[1], Z = J + (int)st[4];
-    if (st[2] > MAX_STAGE_FRAMES || st[3] > MAX_STAGE_POINTS || Z > MAX_Z) return -1;
+    if (!(O ? stage_ok(st, J, K) : st[4] == 0)) return -1;
     const T *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + K * n1,
             *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + K * n2, *b3 = w3 + (long)K * n2 * n3,
             *wo = b3 + K * n3, *bo = wo + K * n3;
@@ -133,12 +133,14 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
     for (long t = 0; t < (long)K * W; t++) bad |= (uint64_t)used[t] >= (uint64_t)Z;
     for (int k = 0; k < K; k++) bad |= (uint64_t)n_used[k] > (uint64_t)W;
     if (bad) return -1;
-    T zs[O ? MAX_Z : 1], fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
-      pts[O ? 3 * MAX_STAGE_POINTS : 1];
+    /* the stage's work arrays at its own sizes (a few kB: they stay in L1) */
+    const int nF = O ? (int)st[2] : 1, nP = O ? (int)st[3] : 1, nD = O ? (int)st[4] : 1;
+    T zs[O ? Z : 1], fr[12 * nF], wax[3 * nF], pts[3 * nP], ud[3 * nD], gz[nD], facc[6 * nF],
+      force[6 * nP];
     const T *z = q;
     if (O) {
         for (int t = 0; t < J; t++) zs[t] = q[t];
-        CAT(points_forward, SUF)(q, st, bo + K, fr, wax, pts, zs);
+        CAT(points_forward, SUF)(q, J, st, bo + K, fr, wax, pts, ud, zs);
         z = zs;
     }
     for (int k = 0; k < K; k++) {
@@ -165,7 +167,6 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
             for (int t = 0; t < rows; t++) outk[used[k * W + t]] = x[t];
             continue;
         }
-        T gz[MAX_Z], facc[6 * MAX_STAGE_FRAMES];
         const int64_t *outs = st + 5 + 4 * st[0] + 3 * st[2] + st[3];
         for (int o = 0; o < O; o++) /* a distance no weight reads has gradient 0 */
             if (outs[6 * o] == k)
@@ -177,8 +178,8 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         }
         for (int o = 0; o < O; o++)
             if (outs[6 * o] == k)
-                CAT(points_backward, SUF)(st, fr, wax, pts, o, gz + (outs[6 * o + 3] - J),
-                                          outk, facc);
+                CAT(points_backward, SUF)(st, fr, wax, pts, ud, J, o,
+                                          gz + (outs[6 * o + 3] - J), outk, facc, force);
     }
     return 1;
 }

@@ -8,128 +8,148 @@
  *           count); frames F x 3 (parent frame or -1, q index or -1, sign +-1); points
  *           P (frame); outputs O x 6 (fused output k, chain a, chain b, z offset, pairs,
  *           first pair); pairs D x 2 (point of chain a, point of chain b, chain-local).
- *   params: frames F x 15 (the joint origin's rotation rows and translation, 3 x 4, then
- *           the unit axis); points P x 3 (metres, in their frame); the lever bounds
+ *   params: frames F x 33 (A, B, C row-major 3 x 3 with the link's rotation from its
+ *           parent A + sin(theta) B + (1 - cos(theta)) C, the origin's translation, the
+ *           axis in the parent frame); points P x 3 (metres, in their frame); the lever bounds
  *           D x J, |dd_i/dq_j| <= L_ij (points.py), for the certifier.
- * A chain's frames and points are contiguous and its frames' parents lie inside it. */
+ * A chain's frames and points are contiguous, its frames a path (each one's parent the
+ * one before it, the first a root) and its points sorted by frame. */
 
 #define PFWD CAT(points_forward, SUF)
 #define PBWD CAT(points_backward, SUF)
 #define SQRT CAT(sqrt, SUF)
-#define SIN CAT(sin, SUF)
-#define COS CAT(cos, SUF)
+#define SINCOS CAT(sincos_all, SUF)
 
 INLINE T SQRT(T v) { return sizeof(T) == 4 ? sqrtf((float)v) : sqrt((double)v); }
-INLINE T SIN(T v) { return sizeof(T) == 4 ? sinf((float)v) : sin((double)v); }
-INLINE T COS(T v) { return sizeof(T) == 4 ? cosf((float)v) : cos((double)v); }
+
+/* sin and cos of q[0 .. J): once per call, not once per chain link (the chains share
+ * joints, and a libm call costs ~15 ns). float32: x reduced to [-pi, pi], then the
+ * Taylor series to degree 17 / 18 (within ~3e-7 there, as the float32 tanh); float64:
+ * libm, as the float64 checks against finite differences need. */
+INLINE void SINCOS(const T *q, int J, T *restrict s, T *restrict c) {
+    if (sizeof(T) == 8) {
+        for (int j = 0; j < J; j++) s[j] = (T)sin((double)q[j]), c[j] = (T)cos((double)q[j]);
+        return;
+    }
+    for (int j = 0; j < J; j++) {
+        const T k = __builtin_roundf((float)(q[j] * (T)0.15915494309189535));
+        const T x = (q[j] - k * (T)6.28125) - k * (T)1.9353071795864769e-3, x2 = x * x;
+        s[j] = x * ((T)1.0 + x2 * ((T)-1.0 / 6 + x2 * ((T)1.0 / 120 + x2 * ((T)-1.0 / 5040 +
+               x2 * ((T)1.0 / 362880 + x2 * ((T)-1.0 / 39916800 + x2 * ((T)1.0 / 6227020800.0 +
+               x2 * ((T)-1.0 / 1307674368000.0 + x2 * (T)(1.0 / 355687428096000.0)))))))));
+        c[j] = (T)1.0 + x2 * ((T)-0.5 + x2 * ((T)1.0 / 24 + x2 * ((T)-1.0 / 720 +
+               x2 * ((T)1.0 / 40320 + x2 * ((T)-1.0 / 3628800 + x2 * ((T)1.0 / 479001600.0 +
+               x2 * ((T)-1.0 / 87178291200.0 + x2 * ((T)1.0 / 20922789888000.0 +
+               x2 * (T)(-1.0 / 6402373705728000.0)))))))));
+    }
+}
 
 /* World poses fr (F x 12: rotation rows, translation), world joint axes wax (F x 3),
- * world points pts (P x 3), and the distances into z[J ...]. */
-static void PFWD(const T *q, const int64_t *restrict st, const T *restrict sp,
-                 T *restrict fr, T *restrict wax, T *restrict pts, T *z) {
+ * world points pts (P x 3), the distances into z[J ...] and their unit vectors (from
+ * point b to point a) into ud (x, y, z blocks of D). */
+INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restrict sp,
+                 T *restrict fr, T *restrict wax, T *restrict pts, T *restrict ud, T *z) {
     const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
     const int64_t *frames = st + 5 + 4 * C, *pframe = frames + 3 * F, *outs = pframe + P,
                   *pairs = outs + 6 * O, *chains = st + 5;
-    const T *org = sp, *loc = sp + 15 * F;
+    const T *org = sp, *loc = sp + 33 * F;
+    T sq[J], cq[J];
+    SINCOS(q, J, sq, cq);
     for (int f = 0; f < F; f++) {
         const int64_t par = frames[3 * f], idx = frames[3 * f + 1];
-        const T *o = org + 15 * f;
-        T R[9], t[3];
+        const T *o = org + 33 * f;
+        T M[9];
+        if (idx >= 0) {
+            const T s = (T)frames[3 * f + 2] * sq[idx], c1 = (T)1.0 - cq[idx];
+            for (int i = 0; i < 9; i++) M[i] = o[i] + s * o[9 + i] + c1 * o[18 + i];
+        } else {
+            for (int i = 0; i < 9; i++) M[i] = o[i];
+        }
+        T *out = fr + 12 * f, *w = wax + 3 * f;
         if (par < 0) {
-            for (int i = 0; i < 3; i++) {
-                for (int j = 0; j < 3; j++) R[3 * i + j] = o[4 * i + j];
-                t[i] = o[4 * i + 3];
-            }
-        } else {
-            const T *p = fr + 12 * par;
-            for (int i = 0; i < 3; i++) {
-                for (int j = 0; j < 3; j++)
-                    R[3 * i + j] = p[3 * i] * o[j] + p[3 * i + 1] * o[4 + j] + p[3 * i + 2] * o[8 + j];
-                t[i] = p[3 * i] * o[3] + p[3 * i + 1] * o[7] + p[3 * i + 2] * o[11] + p[9 + i];
-            }
+            for (int i = 0; i < 9; i++) out[i] = M[i];
+            for (int i = 0; i < 3; i++) out[9 + i] = o[27 + i], w[i] = o[30 + i];
+            continue;
         }
-        const T ax = o[12], ay = o[13], az = o[14];
-        for (int i = 0; i < 3; i++) wax[3 * f + i] = R[3 * i] * ax + R[3 * i + 1] * ay + R[3 * i + 2] * az;
-        T *out = fr + 12 * f;
-        if (idx >= 0) { /* R R(axis, theta), R(axis, theta) = I + s K + (1 - c) K^2 */
-            const T th = (T)frames[3 * f + 2] * q[idx], s = SIN(th), c1 = (T)1.0 - COS(th);
-            const T rot[9] = {(T)1.0 + c1 * (ax * ax - (T)1.0), -s * az + c1 * ax * ay,
-                              s * ay + c1 * ax * az, s * az + c1 * ax * ay,
-                              (T)1.0 + c1 * (ay * ay - (T)1.0), -s * ax + c1 * ay * az,
-                              -s * ay + c1 * ax * az, s * ax + c1 * ay * az,
-                              (T)1.0 + c1 * (az * az - (T)1.0)};
-            for (int i = 0; i < 3; i++)
-                for (int j = 0; j < 3; j++)
-                    out[3 * i + j] = R[3 * i] * rot[j] + R[3 * i + 1] * rot[3 + j] + R[3 * i + 2] * rot[6 + j];
-        } else {
-            for (int i = 0; i < 9; i++) out[i] = R[i];
+        const T *p = fr + 12 * par;
+        for (int i = 0; i < 3; i++) {
+            for (int j = 0; j < 3; j++)
+                out[3 * i + j] = p[3 * i] * M[j] + p[3 * i + 1] * M[3 + j] + p[3 * i + 2] * M[6 + j];
+            out[9 + i] = p[3 * i] * o[27] + p[3 * i + 1] * o[28] + p[3 * i + 2] * o[29] + p[9 + i];
+            w[i] = p[3 * i] * o[30] + p[3 * i + 1] * o[31] + p[3 * i + 2] * o[32];
         }
-        for (int i = 0; i < 3; i++) out[9 + i] = t[i];
     }
     for (int p = 0; p < P; p++) {
         const T *f = fr + 12 * pframe[p], *l = loc + 3 * p;
         for (int i = 0; i < 3; i++)
             pts[3 * p + i] = f[3 * i] * l[0] + f[3 * i + 1] * l[1] + f[3 * i + 2] * l[2] + f[9 + i];
     }
+    /* the pairs' coordinates gathered first (structure of arrays), so that the
+     * distances, their square roots and divisions run as vector loops */
+    T ax[st[4] + 1], ay[st[4] + 1], az[st[4] + 1];
+    int n = 0;
     for (int o = 0; o < O; o++) {
         const int64_t *e = outs + 6 * o, *pr = pairs + 2 * e[5];
         const T *pa = pts + 3 * chains[4 * e[1] + 2], *pb = pts + 3 * chains[4 * e[2] + 2];
-        for (int i = 0; i < e[4]; i++) {
+        for (int i = 0; i < e[4]; i++, n++) {
             const T *a = pa + 3 * pr[2 * i], *b = pb + 3 * pr[2 * i + 1];
-            const T dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
-            z[e[3] + i] = SQRT(dx * dx + dy * dy + dz * dz);
+            ax[n] = a[0] - b[0], ay[n] = a[1] - b[1], az[n] = a[2] - b[2];
         }
+    }
+    /* outputs lie in z in order (compiled.pack), so z[J + n] is distance n */
+    T *restrict d = z + J, *restrict ux = ud, *restrict uy = ud + n, *restrict uz = ud + 2 * n;
+    for (int i = 0; i < n; i++) {
+        const T r = SQRT(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i]);
+        const T inv = (T)1.0 / (r > (T)1e-12 ? r : (T)1e-12);
+        d[i] = r, ux[i] = ax[i] * inv, uy[i] = ay[i] * inv, uz[i] = az[i] * inv;
     }
 }
 
 /* Adds dGamma_k/dq of output o's distances (their gradient g) into out (J,): forces
  * g u on the points, then w . (M - o x F) at each joint, distal links first. acc: F x 6
- * scratch (force, moment). */
-static void PBWD(const int64_t *restrict st, const T *restrict fr, const T *restrict wax,
-                 const T *restrict pts, int o, const T *restrict g, T *restrict out,
-                 T *restrict acc) {
+ * scratch (force, moment), force: P x 3 scratch. */
+INLINE void PBWD(const int64_t *restrict st, const T *restrict fr, const T *restrict wax,
+                 const T *restrict pts, const T *restrict ud, int J, int o,
+                 const T *restrict g, T *restrict out, T *restrict acc, T *restrict force) {
     const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
     const int64_t *chains = st + 5, *frames = st + 5 + 4 * C, *pframe = frames + 3 * F,
                   *e = pframe + P + 6 * o, *pr = pframe + P + 6 * O + 2 * e[5];
     const int64_t *ca = chains + 4 * e[1], *cb = chains + 4 * e[2];
-    for (int f = (int)ca[0]; f < ca[0] + ca[1]; f++)
-        for (int i = 0; i < 6; i++) acc[6 * f + i] = 0;
-    for (int f = (int)cb[0]; f < cb[0] + cb[1]; f++)
-        for (int i = 0; i < 6; i++) acc[6 * f + i] = 0;
+    const int64_t D = st[4], first = e[3] - J;
+    const T *ux = ud + first, *uy = ud + D + first, *uz = ud + 2 * D + first;
+    T *fa = force, *fb = force + 3 * ca[3];
+    for (int i = 0; i < 3 * (ca[3] + cb[3]); i++) force[i] = 0;
     for (int i = 0; i < e[4]; i++) {
-        const int64_t ia = ca[2] + pr[2 * i], ib = cb[2] + pr[2 * i + 1];
-        const T *a = pts + 3 * ia, *b = pts + 3 * ib;
-        const T dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
-        const T d = SQRT(dx * dx + dy * dy + dz * dz);
-        const T s = g[i] / (d > (T)1e-12 ? d : (T)1e-12);
-        const T f[3] = {s * dx, s * dy, s * dz};
-        T *A = acc + 6 * pframe[ia], *B = acc + 6 * pframe[ib];
-        for (int j = 0; j < 3; j++) A[j] += f[j], B[j] -= f[j];
-        A[3] += a[1] * f[2] - a[2] * f[1], A[4] += a[2] * f[0] - a[0] * f[2];
-        A[5] += a[0] * f[1] - a[1] * f[0];
-        B[3] -= b[1] * f[2] - b[2] * f[1], B[4] -= b[2] * f[0] - b[0] * f[2];
-        B[5] -= b[0] * f[1] - b[1] * f[0];
+        const T fx = g[i] * ux[i], fy = g[i] * uy[i], fz = g[i] * uz[i];
+        T *A = fa + 3 * pr[2 * i], *B = fb + 3 * pr[2 * i + 1];
+        A[0] += fx, A[1] += fy, A[2] += fz, B[0] -= fx, B[1] -= fy, B[2] -= fz;
     }
+    /* a chain is a path (each link's parent the one before) with its points sorted by
+     * link (compiled.pack): F and M are running sums from the distal end */
     for (int side = 0; side < 2; side++) {
         const int64_t *c = side ? cb : ca;
-        for (int f = (int)(c[0] + c[1]) - 1; f >= c[0]; f--) {
-            const int64_t par = frames[3 * f], idx = frames[3 * f + 1];
-            T *A = acc + 6 * f;
-            if (idx >= 0) {
-                const T *w = wax + 3 * f, *t = fr + 12 * f + 9;
-                const T mx = A[3] - (t[1] * A[2] - t[2] * A[1]),
-                        my = A[4] - (t[2] * A[0] - t[0] * A[2]),
-                        mz = A[5] - (t[0] * A[1] - t[1] * A[0]);
-                out[idx] += (T)frames[3 * f + 2] * (w[0] * mx + w[1] * my + w[2] * mz);
+        const T *fp = side ? fb : fa;
+        T Fx = 0, Fy = 0, Fz = 0, Mx = 0, My = 0, Mz = 0;
+        int64_t i = c[2] + c[3] - 1;
+        for (int64_t f = c[0] + c[1] - 1; f >= c[0]; f--) {
+            for (; i >= c[2] && pframe[i] == f; i--) {
+                const T *p = pts + 3 * i, *q = fp + 3 * (i - c[2]);
+                Fx += q[0], Fy += q[1], Fz += q[2];
+                Mx += p[1] * q[2] - p[2] * q[1], My += p[2] * q[0] - p[0] * q[2];
+                Mz += p[0] * q[1] - p[1] * q[0];
             }
-            if (par >= 0)
-                for (int i = 0; i < 6; i++) acc[6 * par + i] += A[i];
+            const int64_t idx = frames[3 * f + 1];
+            if (idx < 0) continue;
+            const T *w = wax + 3 * f, *t = fr + 12 * f + 9;
+            const T mx = Mx - (t[1] * Fz - t[2] * Fy), my = My - (t[2] * Fx - t[0] * Fz),
+                    mz = Mz - (t[0] * Fy - t[1] * Fx);
+            out[idx] += (T)frames[3 * f + 2] * (w[0] * mx + w[1] * my + w[2] * mz);
         }
     }
+    (void)acc;
 }
 
 #undef PFWD
 #undef PBWD
 #undef SQRT
-#undef SIN
-#undef COS
+#undef SINCOS

@@ -35,6 +35,31 @@ from ..link_points import PointDistances
 from ..robot import ICub
 
 
+def _folded(parent, origin, axis, index, sign, point_link, point_local) -> Chain:
+    """The chain without its links that do not turn (fixed or frozen joints): a link's
+    points move to its parent's frame and its children's origins compose with its own,
+    so that the kernels multiply fewer poses (the same world points, exactly)."""
+    parent, origin, index = list(parent), [np.array(o) for o in origin], list(index)
+    point_link, point_local = list(point_link), [np.array(p) for p in point_local]
+    keep = []
+    for f in range(len(parent)):
+        if index[f] >= 0 or (parent[f] < 0 and f in point_link):
+            keep.append(f)
+            continue
+        for i, link in enumerate(point_link):  # points onto the parent's frame
+            if link == f:
+                point_link[i] = parent[f]
+                point_local[i] = origin[f][:3, :3] @ point_local[i] + origin[f][:3, 3]
+        for c in range(f + 1, len(parent)):
+            if parent[c] == f:
+                parent[c], origin[c] = parent[f], origin[f] @ origin[c]
+    slot = {f: i for i, f in enumerate(keep)}
+    return Chain(np.array([slot[parent[f]] if parent[f] >= 0 else -1 for f in keep]),
+                 np.array([origin[f] for f in keep]), np.array([axis[f] for f in keep]),
+                 np.array([index[f] for f in keep]), np.array([sign[f] for f in keep]),
+                 np.array([slot[f] for f in point_link]), np.array(point_local))
+
+
 @dataclass(frozen=True)
 class Chain:
     """Links from the root to one limb's points, with the points on them.
@@ -74,10 +99,10 @@ class Chain:
                 sign.append(-1.0 if name in MIRROR_FLIPPED else 1.0)
             else:
                 index.append(j), sign.append(1.0)
-        return cls(np.array([c[1] for c in fk.chain]), np.array([c[2] for c in fk.chain]),
-                   np.array([c[3] for c in fk.chain]), np.array(index), np.array(sign),
-                   np.array([names.index(p.frame) for p in points]),
-                   np.array([p.local for p in points], dtype=np.float64))
+        return _folded(
+            [c[1] for c in fk.chain], [c[2] for c in fk.chain], [c[3] for c in fk.chain],
+            index, sign, [names.index(p.frame) for p in points],
+            [np.array(p.local, dtype=np.float64) for p in points])
 
     def key(self) -> bytes:
         return b"".join(np.ascontiguousarray(a).tobytes() for a in (
@@ -196,21 +221,33 @@ class PointsStage:
     def tables(self) -> tuple[np.ndarray, np.ndarray]:
         """``(ints, floats)`` of the native kernel (layout in ``_native_points.h``)."""
         head, chains, frames, pframe, outs, pairs = [], [], [], [], [], []
-        geometry, local = [], []
+        geometry, local, renumber = [], [], []
         n_frames = n_points = n_pairs = 0
         for c in self.chains:
+            if (c.parent != np.arange(-1, len(c.parent) - 1)).any():
+                raise ValueError("the native points stage takes chains that are paths")
+            order = np.argsort(c.point_link, kind="stable")  # points sorted by link
+            renumber.append(np.argsort(order))
             chains.append((n_frames, len(c.parent), n_points, len(c.point_link)))
             for parent, origin, axis, j, s in zip(c.parent, c.origin, c.axis, c.index,
                                                   c.sign, strict=True):
                 frames.append((parent + n_frames if parent >= 0 else -1, j, int(s)))
-                geometry.append(np.concatenate([origin[:3].ravel(), axis]))
-            pframe.extend(c.point_link + n_frames)
-            local.append(c.point_local.ravel())
+                # R(theta) = A + sin B + (1 - cos) C with A the origin's rotation, B = A K,
+                # C = A K^2 (Rodrigues), then the origin's translation and A axis
+                rot = origin[:3, :3]
+                k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                              [-axis[1], axis[0], 0.0]]) * (j >= 0)
+                geometry.append(np.concatenate([rot.ravel(), (rot @ k).ravel(),
+                                                (rot @ k @ k).ravel(), origin[:3, 3],
+                                                rot @ axis]))
+            pframe.extend(c.point_link[order] + n_frames)
+            local.append(c.point_local[order].ravel())
             n_frames += len(c.parent)
             n_points += len(c.point_link)
         for o in self.outputs:
             outs.append((o.output, o.a, o.b, o.offset, len(o.pairs), n_pairs))
-            pairs.append(o.pairs.ravel())
+            pairs.append(np.stack([renumber[o.a][o.pairs[:, 0]],
+                                   renumber[o.b][o.pairs[:, 1]]], axis=1).ravel())
             n_pairs += len(o.pairs)
         head = [len(self.chains), len(self.outputs), n_frames, n_points, n_pairs]
         ints = np.concatenate([np.asarray(head), np.ravel(chains), np.ravel(frames),

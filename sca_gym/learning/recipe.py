@@ -71,6 +71,11 @@ class Recipe:
         spec = self.sets[name]
         return tuple(spec.get("hidden_of", {}).get(str(number), spec.get("hidden", HIDDEN)))
 
+    def method(self, name: str, number: int) -> str:
+        """"nn" (joints) or "nn-points" (joints and point distances), per ``method_of``."""
+        spec = self.sets[name]
+        return spec.get("method_of", {}).get(str(number), spec.get("method", "nn"))
+
     def submodels(self) -> list[int]:
         """Submodels with a network of their own in some set."""
         return sorted({k for spec in self.sets.values() for k in spec["submodels"]})
@@ -102,13 +107,14 @@ def _config(number: int, options: dict, geometry: str):
     return DatasetConfig(submodel=number, geometry=geometry, **opts)
 
 
-def _up_to_date(card_path: str, config: dict, data_hash: str) -> bool:
+def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn") -> bool:
     if not os.path.exists(card_path):
         return False
     with open(card_path) as fh:
         card = json.load(fh)
     t = card.get("training", {})
-    return (t.get("config", {}).get("hidden") == list(config["hidden"])
+    return (card.get("method") == method
+            and t.get("config", {}).get("hidden") == list(config["hidden"])
             and t.get("config", {}).get("seed") == config["seed"]
             and card.get("dataset", {}).get("content_hash") == data_hash)
 
@@ -170,13 +176,15 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=float(spec.get("max_minutes", max_minutes)))
             card_path = model_files(target, k)[1]
-            if not _up_to_date(card_path, config.to_dict(), data_hash):
+            method = recipe.method(name, k)
+            if not _up_to_date(card_path, config.to_dict(), data_hash, method):
                 command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", data,
-                                      "--margin", str(margin), "--hidden",
+                                      "--method", method, "--margin", str(margin), "--hidden",
                                       *map(str, config.hidden), "--out", target])
-                log(f"{name}: training submodel {k} ({'-'.join(map(str, config.hidden))})")
-                train_model(data, target, margin=margin, config=config, command=command,
-                            progress=progress, submodel=k)
+                log(f"{name}: training submodel {k} ({method}, "
+                    f"{'-'.join(map(str, config.hidden))})")
+                train_model(data, target, method=method, margin=margin, config=config,
+                            command=command, progress=progress, submodel=k)
             model = load_model(target, k, robot)
             truths = {"": margin, **{f"_truth_{t * 100:g}cm": t
                                      for t in spec.get("also_judged_at", [])}}
