@@ -297,3 +297,32 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     path.write_text(json.dumps(recipe))
     assert main(argv) == 2
     assert "other options than the recipe's (seed: 1000 != 1001)" in capsys.readouterr().err
+
+
+def test_a_recipe_trains_networks_on_named_point_distances(tmp_path):
+    # method_of / point_pairs_of: submodel 8 (leg vs leg) on its joints and three
+    # distances; the cards name them, and other pairs in the recipe mean a retraining.
+    pairs = ["l_foot:0|r_foot:0", "l_ankle_1|r_ankle_1", "l_upper_leg|r_foot:7"]
+    recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100},
+              "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
+              "sets": {"nn-1cm": {"margin": 0.01, "submodels": [8], "hidden": [8, 4],
+                                  "method_of": {"8": "nn-points"},
+                                  "point_pairs_of": {"8": pairs},
+                                  "max_epochs": 3, "max_minutes": 2}}}
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    out, data = tmp_path / "models", tmp_path / "data"
+    argv = ["rebuild", "--recipe", str(path), "--out", str(out), "--data-root", str(data),
+            "--workers", "1", "--quiet"]
+    assert main(argv) == 0
+    card = json.loads((out / "nn-1cm" / "sm08.json").read_text())
+    assert card["method"] == "nn-points"
+    assert card["architecture"]["point_pairs"] == pairs
+    assert card["architecture"]["widths"] == [len(card["features"]) + 3, 8, 4, 2]
+    assert "--point-pairs" in card["training"]["command"]
+    assert 0.0 <= card["metrics"]["balanced"]["accuracy"] <= 1.0
+    recipe["sets"]["nn-1cm"]["point_pairs_of"]["8"] = pairs[:2]
+    path.write_text(json.dumps(recipe))
+    assert main(argv) == 0
+    card = json.loads((out / "nn-1cm" / "sm08.json").read_text())
+    assert card["architecture"]["point_pairs"] == pairs[:2]

@@ -5,7 +5,9 @@ default fast path of the IK, the filter and the planners), for networks of sever
 hidden widths with random weights (speed does not depend on the values), side by side
 in one process, rounds interleaved; the ratio to the paper's 50-30-10 is the figure to
 quote. The fused kernel pads every submodel to the widest network, so a width here is
-the cost of giving it to every submodel.
+the cost of giving it to every submodel. Model folders (``models``: the shipped set, a
+set with networks on point distances) are timed in the same rounds, with their batch
+throughput of Gamma alone beside.
 """
 
 from __future__ import annotations
@@ -35,10 +37,13 @@ def _boundary(robot: ICub, hidden: tuple[int, ...], rng) -> Boundary:
 
 
 def run(robot: ICub | None = None, widths=WIDTHS, postures: int = 64, rounds: int = 30,
-        seed: int = 0, out: str | None = None) -> dict:
+        seed: int = 0, out: str | None = None, models: tuple[str, ...] = (),
+        batch: int = 100_000) -> dict:
     robot = robot or ICub()
     rng = np.random.default_rng(seed)
     boundaries = {tuple(h): _boundary(robot, tuple(h), rng) for h in widths}
+    for folder in models:
+        boundaries[folder] = Boundary.load(folder, robot=robot, dtype=np.float32)
     q = robot.sample(postures, seed).astype(np.float32)
     for b in boundaries.values():
         b.gamma_and_grad(q[0])  # compile and warm
@@ -49,17 +54,31 @@ def run(robot: ICub | None = None, widths=WIDTHS, postures: int = 64, rounds: in
             for row in q:
                 b.gamma_and_grad(row)
             times[h].append((time.perf_counter() - t) / postures * 1e6)
-    base = np.array(times[tuple(widths[0])])
+    base = np.array(times[next(iter(boundaries))])
     report = {"benchmark": "fused native float32 Gamma + gradient, one posture, all ten "
                            "submodels at each width", "postures": postures, "rounds": rounds,
-              "widths": {"-".join(map(str, h)): {
+              "widths": {_name(h): {
                   "median_us": float(np.median(t)),
                   "ratio_to_first": float(np.median(np.array(t) / base))}
                   for h, t in times.items()}}
+    qb = robot.sample(batch, seed + 1).astype(np.float32)
+    for folder in models:  # Gamma alone over a batch, the checkers' batch figure
+        b = boundaries[folder]
+        b.gamma(qb[:1000])
+        t = time.perf_counter()
+        b.gamma(qb)
+        report["widths"][folder]["batch_postures_per_s"] = batch / (time.perf_counter() - t)
+        report["widths"][folder]["kernel"] = b.kernel
     return emit(report, _table, out, None, None)
 
 
+def _name(key) -> str:
+    return key if isinstance(key, str) else "-".join(map(str, key))
+
+
 def _table(report: dict) -> None:
-    print(f"{'hidden widths':<16}{'median us':>11}{'ratio':>8}")
+    print(f"{'hidden widths or models':<40}{'median us':>11}{'ratio':>8}{'batch /s':>12}")
     for name, r in report["widths"].items():
-        print(f"{name:<16}{r['median_us']:>11.2f}{r['ratio_to_first']:>8.2f}")
+        batch = r.get("batch_postures_per_s")
+        print(f"{name:<40}{r['median_us']:>11.2f}{r['ratio_to_first']:>8.2f}"
+              f"{'' if batch is None else f'{batch:12.3g}'}")

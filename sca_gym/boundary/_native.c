@@ -206,7 +206,8 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
 }
 
 /* Whether the packing has a points stage (networks reading point distances): the batch
- * kernel and the certifier take networks on the joints alone. */
+ * kernel takes networks on the joints alone, gamma_batch loops the single kernel for
+ * the others. */
 static int has_points(PyObject *ints) {
     const int64_t *iv = (const int64_t *)PyArray_DATA((PyArrayObject *)ints);
     return iv[6 + iv[0] + iv[0] * iv[1] + 1] > 0;
@@ -311,11 +312,6 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
     }
     const int type = packed_weights(args[1], args[2], 1);
     if (!type) return NULL;
-    if (has_points(args[2])) {
-        PyErr_SetString(PyExc_ValueError, "gamma_batch takes networks on the joints alone; "
-                                          "these read point distances");
-        return NULL;
-    }
     for (int i = 0; i < 4; i += 3)
         if (type != NPY_FLOAT32 || !PyArray_Check(args[i]) ||
             !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i]) ||
@@ -337,10 +333,26 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
                      (long long)iv[5], (long long)iv[0]);
         return NULL;
     }
+    int status = 1;
+    const int points = has_points(args[2]);
     Py_BEGIN_ALLOW_THREADS
-    sca_gym_gamma_batch_f32(PyArray_DATA(q), PyArray_DIM(q, 0), PyArray_DATA(p), iv,
-                            PyArray_DATA(out));
+    if (points) {
+        /* networks on point distances: the single-posture kernel, posture by posture
+         * (its points stage is per posture; still ~10x numpy's forward kinematics) */
+        const float *qv = PyArray_DATA(q);
+        float *ov = PyArray_DATA(out);
+        const npy_intp n = PyArray_DIM(q, 0), J = iv[5], K = iv[0];
+        for (npy_intp i = 0; i < n && status == 1; i++)
+            status = sca_gym_gamma_f32(qv + i * J, PyArray_DATA(p), iv, ov + i * K, NULL, 0);
+    } else {
+        sca_gym_gamma_batch_f32(PyArray_DATA(q), PyArray_DIM(q, 0), PyArray_DATA(p), iv,
+                                PyArray_DATA(out));
+    }
     Py_END_ALLOW_THREADS
+    if (status != 1) {
+        PyErr_SetString(PyExc_ValueError, status == 0 ? "q contains NaN or inf" : BAD_PACKING);
+        return NULL;
+    }
     Py_RETURN_NONE;
 }
 

@@ -242,7 +242,7 @@ class NumbaKernel:
         # built (a numba dispatch costs more than the kernel's own arithmetic).
         self.entry = native_entry() if "single_native" in kernels() else None
         self._gamma_batch = None
-        if self.entry is not None and self.params.dtype == np.float32 and stage is None:
+        if self.entry is not None and self.params.dtype == np.float32:
             from . import _native
 
             self._gamma_batch = _native.gamma_batch

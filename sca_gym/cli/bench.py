@@ -57,7 +57,7 @@ def cmd_bench_widths(args: argparse.Namespace) -> int:
     from ..benchmarks.widths import run
 
     run(robot_of(args), postures=args.postures, rounds=args.rounds, seed=args.seed,
-        out=args.out)
+        out=args.out, models=tuple(args.models or ()))
     return 0
 
 
@@ -170,6 +170,9 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench_env)
     p = bench.add_parser("widths", help="what wider networks cost on the native kernel")
+    p.add_argument("--models", nargs="+", metavar="FOLDER", help="model folders timed "
+                   "in the same rounds, with their batch throughput (e.g. the shipped "
+                   "models/icub_v2_5/nn-1cm)")
     p.add_argument("--postures", type=int, default=64, help="postures per round")
     p.add_argument("--rounds", type=int, default=30, help="interleaved rounds")
     p.add_argument("--seed", type=int, default=0)

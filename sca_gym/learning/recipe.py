@@ -76,6 +76,10 @@ class Recipe:
         spec = self.sets[name]
         return spec.get("method_of", {}).get(str(number), spec.get("method", "nn"))
 
+    def point_pairs(self, name: str, number: int) -> list[str] | None:
+        """The named point distances of an nn-points network (None: all 169)."""
+        return self.sets[name].get("point_pairs_of", {}).get(str(number))
+
     def submodels(self) -> list[int]:
         """Submodels with a network of their own in some set."""
         return sorted({k for spec in self.sets.values() for k in spec["submodels"]})
@@ -107,12 +111,16 @@ def _config(number: int, options: dict, geometry: str):
     return DatasetConfig(submodel=number, geometry=geometry, **opts)
 
 
-def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn") -> bool:
+def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn",
+                pairs: list[str] | None = None) -> bool:
     if not os.path.exists(card_path):
         return False
     with open(card_path) as fh:
         card = json.load(fh)
     t = card.get("training", {})
+    if method == "nn-points" and pairs is not None and card.get(
+            "architecture", {}).get("point_pairs") != list(pairs):
+        return False
     return (card.get("method") == method
             and t.get("config", {}).get("hidden") == list(config["hidden"])
             and t.get("config", {}).get("seed") == config["seed"]
@@ -176,15 +184,18 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=float(spec.get("max_minutes", max_minutes)))
             card_path = model_files(target, k)[1]
-            method = recipe.method(name, k)
-            if not _up_to_date(card_path, config.to_dict(), data_hash, method):
+            method, pairs = recipe.method(name, k), recipe.point_pairs(name, k)
+            if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs):
                 command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", data,
                                       "--method", method, "--margin", str(margin), "--hidden",
-                                      *map(str, config.hidden), "--out", target])
+                                      *map(str, config.hidden),
+                                      *(["--point-pairs", *pairs] if pairs else []),
+                                      "--out", target])
                 log(f"{name}: training submodel {k} ({method}, "
                     f"{'-'.join(map(str, config.hidden))})")
                 train_model(data, target, method=method, margin=margin, config=config,
-                            command=command, progress=progress, submodel=k)
+                            command=command, progress=progress, submodel=k,
+                            point_pairs=pairs)
             model = load_model(target, k, robot)
             truths = {"": margin, **{f"_truth_{t * 100:g}cm": t
                                      for t in spec.get("also_judged_at", [])}}

@@ -48,6 +48,8 @@ def models_table(boundary) -> str:
         if card is not None:
             widths = card["architecture"].get("widths", [])
             net, params = "-".join(map(str, widths[1:-1])), str(card["n_parameters"])
+            if card.get("method") == "nn-points":
+                net += f" + {len(card['architecture']['point_pairs'])} distances"
         else:  # mirrored through the partner's network
             net, params = f"mirror of {sm.mirror_of}", "-"
         if boundary.margins[sm.number] != boundary.margin:
