@@ -357,24 +357,30 @@ def test_gamma_rows_are_eq6_on_every_kernel_and_gamma_of_picks_submodels(robot):
 
 
 def test_networks_of_other_widths_fuse_with_zero_padding_exactly(robot):
-    # The arm submodels ship wider networks (96-48-24) than the others (50-30-10): the
-    # fused kernel pads the narrower ones with zero units, which changes neither Gamma
-    # nor its gradient: each submodel's column is its own network's, eq. (5) included.
-    from sca_gym.learning.model import load_model
-
+    # Networks of several widths (here 96-48-24 for the arm submodels, 50-30-10 for the
+    # others) fuse at the widest: the narrower ones get zero units, which changes neither
+    # Gamma nor its gradient: each submodel's column is its own network's, eq. (5) too.
+    rng = np.random.default_rng(11)
+    nets = {}
+    for sm in SUBMODELS:
+        if sm.learned:
+            hidden = (96, 48, 24) if sm.number in (1, 2, 3) else (50, 30, 10)
+            widths = (sm.dim, *hidden, 2)
+            nets[sm.number] = Network(
+                [rng.normal(size=(o, i)) / np.sqrt(i) for i, o in zip(widths, widths[1:],
+                                                                      strict=False)],
+                [rng.normal(size=o) * 0.3 for o in widths[1:]])
     q = np.array([posture(p, robot) for p in ("home", "zero", "hands_crossed")])
     for backend in ("numpy", "native"):
-        boundary = Boundary.load(robot=robot, backend=backend)
-        widths = {card["architecture"]["widths"][1] for card in boundary.cards.values()}
-        assert widths == {50, 96} and boundary.weights.w2.shape[1:] == (48, 96)
+        boundary = Boundary(nets, robot, backend=backend)
+        assert boundary.weights.w2.shape[1:] == (48, 96)
         g, dg = boundary.gamma_and_grad(q)
         for sm in SUBMODELS:
-            if boundary.sources[sm.number] != sm.number:
+            if not sm.learned:
                 continue  # mirrored: see test_mirrored_submodels_use_the_partners_network
-            net = load_model(boundary.folder, sm.number, robot).network
             span = (robot.upper - robot.lower)[sm.features]
             x = (q[:, sm.features] - robot.lower[sm.features]) / span
-            g_own, dx = net.gamma_and_grad(x)
+            g_own, dx = nets[sm.number].gamma_and_grad(x)
             np.testing.assert_allclose(g[:, sm.number - 1], g_own, rtol=1e-9, atol=1e-9)
             np.testing.assert_allclose(dg[:, sm.number - 1][:, sm.features], dx / span,
                                        rtol=1e-9, atol=1e-9)

@@ -12,9 +12,9 @@ from ..checks import real_array
 from ..constraints import FLOOR
 from ..learning.model import NETWORKS, BoundaryModel, card_geometry, load_model, model_files
 from ..learning.network import Network
+from ..learning.points_network import PointsNetwork
 from ..robot import ICub
 from ..submodels import SUBMODELS, submodel
-from ..learning.points_network import PointsNetwork
 from .fused import FusedWeights, feature_map
 from .kernels import NumbaKernel, NumpyKernel, PointsKernel, TorchKernel
 from .points import PointsStage
