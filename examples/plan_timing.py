@@ -2,7 +2,10 @@
 solve and simplification times of ``plan()`` (3 runs per query after one warm-up),
 medians per preset; and the time of one certified motion check.
 
-    python examples/plan_timing.py
+    python examples/plan_timing.py [--models FOLDER ...]
+
+With several model folders, each is timed in turn on the same queries (the shipped
+1 cm set by default).
 
 The solve plus simplification targets are <= 60 ms on the arms queries and <= 150 ms
 whole-body.
@@ -10,6 +13,7 @@ whole-body.
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
@@ -17,15 +21,26 @@ from ompl import util as ou
 from sca_gym.planners import JointSpaceProblem, LearnedValidity, plan
 from sca_gym.planners.queries import load_queries
 
-from sca_gym import ICub
+from sca_gym import Boundary, ICub
 from sca_gym.postures import posture
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--models", nargs="+", default=[None], metavar="FOLDER",
+                        help="model folders (default: the shipped 1 cm set)")
+    for folder in parser.parse_args().models:
+        if folder is not None:
+            print(folder)
+        time_plans(folder)
+
+
+def time_plans(folder: str | None) -> None:
     ou.setLogLevel(ou.LOG_WARN)
     robot = ICub()
+    boundary = Boundary.load(folder or "icub_v2_5", robot=robot, backend="native")
     arms = JointSpaceProblem(robot, "arms")
-    learned = LearnedValidity(arms)
+    learned = LearnedValidity(arms, boundary)
     x = arms.reduce(posture("home", robot))
     start = time.perf_counter()
     for _ in range(2000):
@@ -35,7 +50,7 @@ def main() -> None:
     times: dict[str, list] = {}
     for query in load_queries()["queries"]:
         problem = JointSpaceProblem(robot, query["preset"])
-        validity = LearnedValidity(problem)
+        validity = LearnedValidity(problem, boundary)
         a, b = np.array(query["start"]), np.array(query["goal"])
         plan(problem, a, b, validity, time_limit=5.0)  # warm-up
         for _ in range(3):

@@ -38,12 +38,24 @@ from sca_gym.boundary.fused import FusedWeights
 FLOAT32_SLACK = 1e-3
 
 
-def global_lipschitz(weights: FusedWeights, joints: np.ndarray | None = None) -> np.ndarray:
+def global_lipschitz(weights: FusedWeights, joints: np.ndarray | None = None,
+                     stage=None) -> np.ndarray:
     """Lipschitz constants (K,) of every Gamma_k with respect to q in radians (Euclidean
-    norm over ``joints``, default all): the product of the layers' spectral norms."""
-    w1 = weights.w1 if joints is None else weights.w1[:, :, joints]
+    norm over ``joints``, default all): the product of the layers' spectral norms. With
+    a points ``stage`` the first layer's is ``|W1_q| + |W1_d| |L|`` (``L``: the
+    distances' lever bounds, whose Frobenius norm bounds their Jacobian's)."""
+    n = weights.w1.shape[2] if stage is None else stage.n_joints
+    cols = np.arange(n) if joints is None else np.asarray(joints)
+    lever = None if stage is None else stage.lever_bounds()[:, cols]
+
+    def first(k: int) -> float:
+        out = np.linalg.norm(weights.w1[k][:, cols], 2)
+        if lever is not None:
+            out += np.linalg.norm(weights.w1[k][:, n:], 2) * np.linalg.norm(lever)
+        return out
+
     return np.array([np.linalg.norm(weights.w[k]) * np.linalg.norm(weights.w3[k], 2)
-                     * np.linalg.norm(weights.w2[k], 2) * np.linalg.norm(w1[k], 2)
+                     * np.linalg.norm(weights.w2[k], 2) * first(k)
                      for k in range(len(weights.b))])
 
 

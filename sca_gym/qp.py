@@ -364,7 +364,10 @@ class ProxsuiteSolver(QPSolver):
 
     name = "proxsuite"
 
-    def __init__(self, eps: float = 1e-7) -> None:
+    def __init__(self, eps: float = 1e-9) -> None:
+        # 1e-9: at 1e-7 a warm-started solve drifted from DAQP and OSQP (0.04 rad after
+        # ten pick-up IK iterations with the points networks' rows); at 1e-9 they agree
+        # to 3e-9 rad
         import proxsuite
 
         self._proxsuite = proxsuite

@@ -167,9 +167,9 @@ def test_lipschitz_bounds_dominate_the_gradients(boundary, robot):
     rng = np.random.default_rng(0)
     q = robot.sample(500, rng)
     _, grad = boundary.gamma_and_grad(q)
-    L = global_lipschitz(boundary.weights)
+    L = global_lipschitz(boundary.weights, stage=boundary.stage)
     assert np.all(np.linalg.norm(grad, axis=2).max(axis=0) <= L + 1e-9)
-    box = BoxLipschitz(boundary.weights)
+    box = BoxLipschitz(boundary.weights, boundary.stage)
     ratios = []
     for _ in range(20):
         c = robot.sample(1, rng)[0]

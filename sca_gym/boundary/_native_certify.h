@@ -157,9 +157,9 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             c[j] = 0.5 * (qa + qb);
             r[j] = 0.5 * fabs(qb - qa);
         }
-        if (O) {
+        if (O) { /* x and c are the same posture, the piece's midpoint: one stage */
             points_forward_f64(x, J, st, sp, fr, wax, pts, ud, x);
-            points_forward_f64(c, J, st, sp, fr, wax, pts, ud, c);
+            for (int i = 0; i < J + D; i++) c[i] = x[i];
             for (int i = 0; i < D; i++) {
                 r[J + i] = 0.0;
                 for (int j = 0; j < J; j++) r[J + i] += lever[(long)i * J + j] * r[j];
