@@ -45,12 +45,17 @@ static inline double cert_tanh(double v) {
     return p / q;
 }
 
-/* Gamma_k at x and, over the box c +- r, the bound L_k on |dGamma_k . u|: all indexed
- * like the networks' inputs z = [q, d] (J joints, then the point distances). For a
- * distance, u holds the bound on |dd/ds| (not a signed rate), added in absolute value. */
+/* Gamma_k at x and, over the piece (the box c +- r of its joints), the bound L_k on
+ * |dGamma_k . u|, indexed like the networks' inputs z = [q, d] (J joints, then the point
+ * distances). A distance is linearised along the piece, of half-length h: at its
+ * midpoint its rate along u is u[i] (signed), its rate varies by at most kappa[i] over
+ * the piece and departs from the tangent by at most r[i]; so the first layer's range is
+ * |W1_q| r + |W1_d d'| h + |W1_d| r_d, its slope |W1_q u + W1_d d'| + |W1_d| kappa. The
+ * correlated distances of one hand move together: far tighter than bounding each one
+ * by its lever arms. */
 static void certify_submodel(const double *p, const int64_t *iv, int k, const double *x,
                              const double *c, const double *r, const double *u,
-                             double *gamma, double *bound) {
+                             const double *kappa, double h_half, double *gamma, double *bound) {
     const int64_t J = iv[5];
     const int K = (int)iv[0], W = (int)iv[1], n1 = (int)iv[2], n2 = (int)iv[3],
               n3 = (int)iv[4];
@@ -63,7 +68,9 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
     double h[MAX_WIDTH], zc[MAX_WIDTH], zr[MAX_WIDTH], v[MAX_WIDTH], hc[MAX_WIDTH],
         hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH];
     /* layer 1: the point, the box and the direction at once */
-    for (int o = 0; o < n1; o++) h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0;
+    double zl[MAX_WIDTH];
+    for (int o = 0; o < n1; o++)
+        h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0, zl[o] = 0.0;
     for (int t = 0; t < W; t++) {
         const double xt = x[used[t]], ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
         const double *row = w1 + (long)t * n1;
@@ -74,15 +81,19 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
                 zr[o] += fabs(row[o]) * rt;
                 v[o] += row[o] * ut;
             }
-        else
+        else {
+            const double kt = kappa[used[t]];
             for (int o = 0; o < n1; o++) {
                 h[o] += row[o] * xt;
                 zc[o] += row[o] * ct;
                 zr[o] += fabs(row[o]) * rt;
-                vn[o] += fabs(row[o]) * ut;
+                zl[o] += row[o] * ut;
+                v[o] += row[o] * ut;
+                vn[o] += fabs(row[o]) * kt;
             }
+        }
     }
-    for (int o = 0; o < n1; o++) v[o] = fabs(v[o]) + vn[o];
+    for (int o = 0; o < n1; o++) zr[o] += fabs(zl[o]) * h_half, v[o] = fabs(v[o]) + vn[o];
     const int widths[3] = {n1, n2, n3};
     const double *ws[2] = {w2, w3}, *bs[2] = {b2, b3};
     for (int layer = 0; layer < 3; layer++) {
@@ -130,16 +141,25 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     const int O = (int)st[1], D = (int)st[4];
     const double *sp = p + K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1),
                  *lever = sp + 33 * st[2] + 3 * st[3];
-    double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z];
+    double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z], kappa[MAX_Z];
+    double g[O ? D : 1], lam[O ? D : 1], vel[O ? 3 * MAX_STAGE_POINTS : 1];
     double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
         pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 3 * MAX_Z : 1];
     double length = 0.0;
     for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
     length = sqrt(length);
     for (int j = 0; j < J; j++) u[j] = length > 0.0 ? delta[j] / length : 0.0;
+    /* per distance: g, the bound on its rate along u; lam, its largest lever arm; with
+     * s1 = |u|_1 its second derivative along u is at most 4 lam s1^2 + g^2 / d */
+    double s1 = 0.0;
+    for (int j = 0; j < J; j++) s1 += fabs(u[j]);
     for (int i = 0; i < D; i++) {
-        u[J + i] = 0.0;
-        for (int j = 0; j < J; j++) u[J + i] += lever[(long)i * J + j] * fabs(u[j]);
+        g[i] = 0.0, lam[i] = 0.0;
+        for (int j = 0; j < J; j++) {
+            const double l = lever[(long)i * J + j];
+            g[i] += l * fabs(u[j]);
+            lam[i] = l > lam[i] ? l : lam[i];
+        }
     }
     double stack_a[CERTIFY_STACK], stack_b[CERTIFY_STACK];
     uint64_t stack_mask[CERTIFY_STACK];
@@ -157,12 +177,16 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             c[j] = 0.5 * (qa + qb);
             r[j] = 0.5 * fabs(qb - qa);
         }
+        const double half = 0.5 * (b - a) * length; /* the piece's half-length */
         if (O) { /* x and c are the same posture, the piece's midpoint: one stage */
             points_forward_f64(x, J, st, sp, fr, wax, pts, ud, x);
+            points_rates_f64(st, fr, wax, pts, ud, u, u + J, vel);
             for (int i = 0; i < J + D; i++) c[i] = x[i];
             for (int i = 0; i < D; i++) {
-                r[J + i] = 0.0;
-                for (int j = 0; j < J; j++) r[J + i] += lever[(long)i * J + j] * r[j];
+                const double dmin = x[J + i] - g[i] * half;
+                const double kap = dmin > 1e-9 ? 4.0 * lam[i] * s1 * s1 + g[i] * g[i] / dmin
+                                                : 1e30;
+                r[J + i] = 0.5 * kap * half * half, kappa[J + i] = kap * half;
             }
         }
         ++*evaluations;
@@ -171,7 +195,7 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
         for (int i = 0; i < n_rows; i++) {
             if (!(mask >> i & 1)) continue; /* certified over a parent piece */
             double gamma, bound;
-            certify_submodel(p, iv, (int)rows[i], x, c, r, u, &gamma, &bound);
+            certify_submodel(p, iv, (int)rows[i], x, c, r, u, kappa, half, &gamma, &bound);
             if (!(gamma > margins[i])) return 0; /* NaN never passes */
             if (!(gamma - 0.5 * piece * bound > margins[i] + CERTIFY_EPS))
                 open |= (uint64_t)1 << i;

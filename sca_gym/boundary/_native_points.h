@@ -149,6 +149,53 @@ INLINE void PBWD(const int64_t *restrict st, const T *restrict fr, const T *rest
     (void)acc;
 }
 
+/* The distances' rates dd (D,) along the joint velocity u (J,) at the posture of the
+ * last forward pass: frame angular and origin velocities down each chain, then
+ * v_p = v_o + w x (p - o) and dd_i = u_i . (v_a - v_b) (the certifier's slopes). */
+INLINE void CAT(points_rates, SUF)(const int64_t *restrict st, const T *restrict fr,
+                                   const T *restrict wax, const T *restrict pts,
+                                   const T *restrict ud, const T *restrict u, T *restrict dd,
+                                   T *restrict vel) {
+    const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
+    const int64_t *chains = st + 5, *frames = st + 5 + 4 * C, *pframe = frames + 3 * F,
+                  *outs = pframe + P, *pairs = outs + 6 * O;
+    const int64_t D = st[4];
+    for (int c = 0; c < C; c++) {
+        const int64_t *e = chains + 4 * c;
+        T w[3] = {0, 0, 0}, v[3] = {0, 0, 0}, o[3] = {0, 0, 0}, om[F > 0 ? 3 * F : 1];
+        T vo[F > 0 ? 3 * F : 1];
+        for (int64_t f = e[0]; f < e[0] + e[1]; f++) {
+            const T *t = fr + 12 * f + 9;
+            if (f > e[0]) /* the origin moves with the parent's angular velocity */
+                for (int i = 0; i < 3; i++) {
+                    const int a = (i + 1) % 3, b = (i + 2) % 3;
+                    v[i] += w[a] * (t[b] - o[b]) - w[b] * (t[a] - o[a]);
+                }
+            const int64_t idx = frames[3 * f + 1];
+            if (idx >= 0)
+                for (int i = 0; i < 3; i++) w[i] += (T)frames[3 * f + 2] * u[idx] * wax[3 * f + i];
+            for (int i = 0; i < 3; i++) o[i] = t[i], om[3 * f + i] = w[i], vo[3 * f + i] = v[i];
+        }
+        for (int64_t i = e[2]; i < e[2] + e[3]; i++) {
+            const int64_t f = pframe[i];
+            const T *p = pts + 3 * i, *t = fr + 12 * f + 9, *wf = om + 3 * f;
+            for (int k = 0; k < 3; k++) {
+                const int a = (k + 1) % 3, b = (k + 2) % 3;
+                vel[3 * i + k] = vo[3 * f + k] + wf[a] * (p[b] - t[b]) - wf[b] * (p[a] - t[a]);
+            }
+        }
+    }
+    int n = 0;
+    for (int o = 0; o < O; o++) {
+        const int64_t *e = outs + 6 * o, *pr = pairs + 2 * e[5];
+        const T *va = vel + 3 * chains[4 * e[1] + 2], *vb = vel + 3 * chains[4 * e[2] + 2];
+        for (int i = 0; i < e[4]; i++, n++) {
+            const T *a = va + 3 * pr[2 * i], *b = vb + 3 * pr[2 * i + 1];
+            dd[n] = ud[n] * (a[0] - b[0]) + ud[D + n] * (a[1] - b[1]) + ud[2 * D + n] * (a[2] - b[2]);
+        }
+    }
+}
+
 #undef PFWD
 #undef PBWD
 #undef SQRT
