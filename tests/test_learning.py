@@ -259,6 +259,15 @@ def test_a_recipe_sets_training_options_per_submodel(tmp_path):
     assert recipe.train_folder("data", 4) == os.path.join("data", "train-at-limits", "sm04")
 
 
+def _rebuild_command(tmp_path, recipe: dict):
+    """The recipe written under tmp_path, and the sca-gym rebuild argv that runs it."""
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    out, data = tmp_path / "models", tmp_path / "data"
+    return path, out, data, ["rebuild", "--recipe", str(path), "--out", str(out),
+                             "--data-root", str(data), "--workers", "1", "--quiet"]
+
+
 def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, capsys):
     # The recipe is the whole making of a model collection: datasets, packed test sets,
     # one network per submodel at its own widths, metrics in the cards; run twice, the
@@ -268,11 +277,7 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
               "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
               "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "mirrored": [10],
                                   "hidden": [8, 4], "max_epochs": 3, "max_minutes": 2}}}
-    path = tmp_path / "recipe.json"
-    path.write_text(json.dumps(recipe))
-    out, data = tmp_path / "models", tmp_path / "data"
-    argv = ["rebuild", "--recipe", str(path), "--out", str(out), "--data-root", str(data),
-            "--workers", "1", "--quiet"]
+    path, out, data, argv = _rebuild_command(tmp_path, recipe)
     assert main(argv) == 0
     card_path = out / "nn-1cm" / "sm09.json"
     card = json.loads(card_path.read_text())
@@ -309,11 +314,7 @@ def test_a_recipe_trains_networks_on_named_point_distances(tmp_path):
                                   "method_of": {"8": "nn-points"},
                                   "point_pairs_of": {"8": pairs},
                                   "max_epochs": 3, "max_minutes": 2}}}
-    path = tmp_path / "recipe.json"
-    path.write_text(json.dumps(recipe))
-    out, data = tmp_path / "models", tmp_path / "data"
-    argv = ["rebuild", "--recipe", str(path), "--out", str(out), "--data-root", str(data),
-            "--workers", "1", "--quiet"]
+    path, out, data, argv = _rebuild_command(tmp_path, recipe)
     assert main(argv) == 0
     card = json.loads((out / "nn-1cm" / "sm08.json").read_text())
     assert card["method"] == "nn-points"
