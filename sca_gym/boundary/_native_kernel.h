@@ -135,8 +135,7 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
     if (bad) return -1;
     /* the stage's work arrays at its own sizes (a few kB: they stay in L1) */
     const int nF = O ? (int)st[2] : 1, nP = O ? (int)st[3] : 1, nD = O ? (int)st[4] : 1;
-    T zs[O ? Z : 1], fr[12 * nF], wax[3 * nF], pts[3 * nP], ud[3 * nD], gz[nD], facc[6 * nF],
-      force[6 * nP];
+    T zs[O ? Z : 1], fr[12 * nF], wax[3 * nF], pts[3 * nP], ud[3 * nD], gz[nD], force[6 * nP];
     const T *z = q;
     if (O) {
         for (int t = 0; t < J; t++) zs[t] = q[t];
@@ -179,7 +178,7 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         for (int o = 0; o < O; o++)
             if (outs[6 * o] == k)
                 CAT(points_backward, SUF)(st, fr, wax, pts, ud, J, o,
-                                          gz + (outs[6 * o + 3] - J), outk, facc, force);
+                                          gz + (outs[6 * o + 3] - J), outk, force);
     }
     return 1;
 }

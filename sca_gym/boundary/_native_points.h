@@ -106,11 +106,11 @@ INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restric
 }
 
 /* Adds dGamma_k/dq of output o's distances (their gradient g) into out (J,): forces
- * g u on the points, then w . (M - o x F) at each joint, distal links first. acc: F x 6
- * scratch (force, moment), force: P x 3 scratch. */
+ * g u on the points, then w . (M - o x F) at each joint, distal links first. force:
+ * 6 P scratch (the two chains' point forces). */
 INLINE void PBWD(const int64_t *restrict st, const T *restrict fr, const T *restrict wax,
                  const T *restrict pts, const T *restrict ud, int J, int o,
-                 const T *restrict g, T *restrict out, T *restrict acc, T *restrict force) {
+                 const T *restrict g, T *restrict out, T *restrict force) {
     const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
     const int64_t *chains = st + 5, *frames = st + 5 + 4 * C, *pframe = frames + 3 * F,
                   *e = pframe + P + 6 * o, *pr = pframe + P + 6 * O + 2 * e[5];
@@ -146,7 +146,6 @@ INLINE void PBWD(const int64_t *restrict st, const T *restrict fr, const T *rest
             out[idx] += (T)frames[3 * f + 2] * (w[0] * mx + w[1] * my + w[2] * mz);
         }
     }
-    (void)acc;
 }
 
 /* The distances' rates dd (D,) along the joint velocity u (J,) at the posture of the

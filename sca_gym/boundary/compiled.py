@@ -9,8 +9,10 @@ the backward pass reads the same rows as dot products ``g_j = W[j, :] . g``, fou
 time, while they are still in L1 from the forward pass (a second, transposed copy
 would double the weights streamed from L2 per posture). Hidden widths are padded to
 multiples of :data:`LANES`, so no loop has a scalar remainder; the first layer only
-touches each submodel's own joints (at most 16 of 29); the finite-input check happens
-inside. Batches stay with numpy: a blocked ``prange`` kernel was measured slower here
+touches each submodel's own inputs (at most 16 of the 29 joints, plus the point
+distances of a network that reads them, :mod:`.points`); the finite-input check happens
+inside. Networks on point distances run in the C kernel only (the numba loops below
+have no points stage). Batches stay with numpy: a blocked ``prange`` kernel was measured slower here
 than numpy's BLAS matmuls and SIMD tanh in float32.
 
 ``tanh`` is a [7/6] Pade approximant at y = v/16 followed by four doublings
