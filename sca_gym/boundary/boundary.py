@@ -70,7 +70,9 @@ class Boundary:
     network of their own go through their partner's network with the mirror map.
 
     Args:
-        networks: per submodel number, its network (mirrored ones may be missing).
+        networks: per submodel number, its network (mirrored ones may be missing): a
+            :class:`Network` on the joints, or a :class:`PointsNetwork` on the joints
+            and point distances (:attr:`stage` then computes those, in every kernel).
         robot: the robot whose joint order and limits define the inputs.
         backend: "native" (default: the compiled single-posture path, the C kernel
             where the package built it, else numba loops; float32 batches of Gamma alone
