@@ -18,9 +18,19 @@ import numpy as np
 from .robot import ICub, _origin_matrix
 
 
-def _skew(axis: np.ndarray) -> np.ndarray:
+def skew(axis: np.ndarray) -> np.ndarray:
+    """The cross-product matrix K of ``axis`` (3,): ``K v = axis x v``."""
     x, y, z = axis
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def joint_rotations(k: np.ndarray, k2: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) homogeneous rotations ``I + sin(theta) K + (1 - cos(theta)) K^2`` about
+    the unit axis of ``K`` (``k2 = K @ K``), angles theta (N,)."""
+    rot = np.tile(np.eye(4), (len(theta), 1, 1))
+    rot[:, :3, :3] += (np.sin(theta)[:, None, None] * k
+                       + (1.0 - np.cos(theta))[:, None, None] * k2)
+    return rot
 
 
 class BatchForwardKinematics:
@@ -63,7 +73,7 @@ class BatchForwardKinematics:
                 self.chain.append((name, -1, np.eye(4), np.array([1.0, 0.0, 0.0]), -1))
                 continue
             parent, origin, axis, index = parent_joint[name]
-            k = _skew(axis)
+            k = skew(axis)
             self._steps.append((slot[name], slot[parent], origin, k, k @ k, index))
             self.chain.append((name, slot[parent], origin, axis, index))
         self._n = len(order)
@@ -80,8 +90,5 @@ class BatchForwardKinematics:
             if index < 0:
                 frames[:, child] = base
                 continue
-            rot = np.tile(np.eye(4), (n, 1, 1))
-            s, c = np.sin(q[:, index]), np.cos(q[:, index])
-            rot[:, :3, :3] += s[:, None, None] * k + (1.0 - c)[:, None, None] * k2
-            frames[:, child] = base @ rot
+            frames[:, child] = base @ joint_rotations(k, k2, q[:, index])
         return frames[:, self._out]

@@ -116,10 +116,11 @@ class PointsKernel:
         return gamma[0], None if out is None else out[0]
 
     def batch(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        gamma, out = self.inner.batch(self.stage.z(q).astype(q.dtype), grad)
+        evaluated = self.stage.evaluate(q)  # the limbs' kinematics, once for both
+        gamma, out = self.inner.batch(self.stage.z(q, evaluated).astype(q.dtype), grad)
         if out is None:
             return gamma, None
-        return gamma, self.stage.chain_rule(q, out).astype(q.dtype)
+        return gamma, self.stage.chain_rule(q, out, evaluated).astype(q.dtype)
 
 
 class NumpyKernel:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..batch_kinematics import BatchForwardKinematics
+from ..batch_kinematics import BatchForwardKinematics, joint_rotations, skew
 from ..joints import MIRROR_FLIPPED, mirror_name
 from ..link_points import PointDistances
 from ..robot import ICub
@@ -119,13 +119,8 @@ class Chain:
             if j < 0:
                 out[:, i] = base
                 continue
-            theta = s * q[:, j]
-            k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
-                          [-axis[1], axis[0], 0.0]])
-            rot = np.tile(np.eye(4), (n, 1, 1))
-            rot[:, :3, :3] += (np.sin(theta)[:, None, None] * k
-                               + (1.0 - np.cos(theta))[:, None, None] * (k @ k))
-            out[:, i] = base @ rot
+            k = skew(axis)
+            out[:, i] = base @ joint_rotations(k, k @ k, s * q[:, j])
         return out
 
     def points(self, frames: np.ndarray) -> np.ndarray:
@@ -235,8 +230,7 @@ class PointsStage:
                 # R(theta) = A + sin B + (1 - cos) C with A the origin's rotation, B = A K,
                 # C = A K^2 (Rodrigues), then the origin's translation and A axis
                 rot = origin[:3, :3]
-                k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
-                              [-axis[1], axis[0], 0.0]]) * (j >= 0)
+                k = skew(axis) * (j >= 0)
                 geometry.append(np.concatenate([rot.ravel(), (rot @ k).ravel(),
                                                 (rot @ k @ k).ravel(), origin[:3, 3],
                                                 rot @ axis]))
@@ -254,28 +248,32 @@ class PointsStage:
                                np.asarray(pframe), np.ravel(outs), *pairs]).astype(np.int64)
         return ints, np.concatenate([np.ravel(geometry), *local, self.lever_bounds().ravel()])
 
-    def _evaluate(self, q: np.ndarray):
+    def evaluate(self, q: np.ndarray) -> tuple[list, list]:
+        """The chains' frames and points at postures q (N, J), for :meth:`z` and
+        :meth:`chain_rule` at the same postures."""
+        q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         frames = [c.frames(q) for c in self.chains]
         return frames, [c.points(f) for c, f in zip(self.chains, frames, strict=True)]
 
-    def z(self, q: np.ndarray) -> np.ndarray:
-        """(N, size) inputs of postures q (N, J)."""
+    def z(self, q: np.ndarray, evaluated: tuple | None = None) -> np.ndarray:
+        """(N, size) inputs of postures q (N, J) (``evaluated``: :meth:`evaluate` at q)."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         out = np.empty((len(q), self.size))
         out[:, :self.n_joints] = q
-        _, points = self._evaluate(q)
+        _, points = evaluated or self.evaluate(q)
         for o in self.outputs:
             pa, pb = points[o.a][:, o.pairs[:, 0]], points[o.b][:, o.pairs[:, 1]]
             out[:, o.offset:o.offset + len(o.pairs)] = np.linalg.norm(pa - pb, axis=-1)
         return out
 
-    def chain_rule(self, q: np.ndarray, grad_z: np.ndarray) -> np.ndarray:
+    def chain_rule(self, q: np.ndarray, grad_z: np.ndarray,
+                   evaluated: tuple | None = None) -> np.ndarray:
         """dGamma/dq (N, K, J) from dGamma/dz (N, K, size) at postures q (N, J)."""
         q = np.atleast_2d(np.asarray(q, dtype=np.float64))
         out = np.array(grad_z[..., :self.n_joints], dtype=np.float64)
         if not self.outputs:
             return out
-        frames, points = self._evaluate(q)
+        frames, points = evaluated or self.evaluate(q)
         for o in self.outputs:
             pa, pb = points[o.a][:, o.pairs[:, 0]], points[o.b][:, o.pairs[:, 1]]
             diff = pa - pb
