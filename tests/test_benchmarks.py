@@ -174,3 +174,4 @@ def test_bench_widths_times_each_width_against_the_first(tmp_path, capsys):
     assert report["widths"]["50-30-10"]["ratio_to_first"] == 1.0
     assert all(r["median_us"] > 0 for r in report["widths"].values())
     assert "128-64-32" in capsys.readouterr().out
+    assert "96-48-24 on 1, 2, 3" in report["widths"]

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from sca_gym import SUBMODELS, Boundary, submodel
+from sca_gym.boundary.compiled import live_widths
 from sca_gym.learning import Network
 from sca_gym.postures import posture
 
@@ -360,6 +361,7 @@ def test_networks_of_other_widths_fuse_with_zero_padding_exactly(robot):
     # Networks of several widths (here 96-48-24 for the arm submodels, 50-30-10 for the
     # others) fuse at the widest: the narrower ones get zero units, which changes neither
     # Gamma nor its gradient: each submodel's column is its own network's, eq. (5) too.
+    # The native kernel stops each layer at the submodel's own width (its live widths).
     rng = np.random.default_rng(11)
     nets = {}
     for sm in SUBMODELS:
@@ -374,6 +376,8 @@ def test_networks_of_other_widths_fuse_with_zero_padding_exactly(robot):
     for backend in ("numpy", "native"):
         boundary = Boundary(nets, robot, backend=backend)
         assert boundary.weights.w2.shape[1:] == (48, 96)
+        live = {tuple(w) for w in live_widths(boundary.weights)}
+        assert live == {(96, 48, 24), (56, 32, 16)}
         g, dg = boundary.gamma_and_grad(q)
         for sm in SUBMODELS:
             if not sm.learned:

@@ -100,7 +100,7 @@ def test_the_filter_refuses_active_joints_it_cannot_index(fast):
 
 @pytest.mark.skipif(native.entry() is None, reason="native kernel not built")
 @pytest.mark.parametrize("where, value", [(6 + 10 + 3, 10**6), (6 + 10 + 3, -1), (6, 999),
-                                          (1, 512), (2, 13)])
+                                          (1, 512), (2, 13), (-1, 12), (-3, 512)])
 def test_native_entry_points_refuse_edited_packed_ints(fast, where, value):
     from sca_gym.boundary import _native
 

@@ -4,10 +4,12 @@ Gamma and its gradient of all ten submodels for one posture, native float32 (the
 default fast path of the IK, the filter and the planners), for networks of several
 hidden widths with random weights (speed does not depend on the values), side by side
 in one process, rounds interleaved; the ratio to the paper's 50-30-10 is the figure to
-quote. The fused kernel pads every submodel to the widest network, so a width here is
-the cost of giving it to every submodel. Model folders (``models``: the shipped set, a
-set with networks on point distances) are timed in the same rounds, with their batch
-throughput of Gamma alone beside.
+quote. A width alone is the cost of giving it to every submodel; "on 1" and "on 1, 2,
+3" give it to those submodels only, the others keeping 50-30-10: the single-posture
+kernel runs each submodel at its own width, so a wider arm network costs the arms
+alone. Model folders (``models``: the shipped set, a set with networks on point
+distances) are timed in the same rounds, with their batch throughput of Gamma alone
+beside.
 """
 
 from __future__ import annotations
@@ -23,12 +25,15 @@ from ..submodels import SUBMODELS
 from .timing import emit
 
 WIDTHS = ((50, 30, 10), (64, 32, 16), (96, 48, 24), (128, 64, 32))
+#: the submodels given a wider network in the mixed rows (the arm submodels)
+WIDE_ON = ((1,), (1, 2, 3))
 
 
-def _boundary(robot: ICub, hidden: tuple[int, ...], rng) -> Boundary:
+def _boundary(robot: ICub, hidden: tuple[int, ...], rng, wide_on=None) -> Boundary:
     nets = {}
     for sm in SUBMODELS:
-        widths = (sm.dim, *hidden, 2)
+        widths = (sm.dim, *(hidden if wide_on is None or sm.number in wide_on
+                             else WIDTHS[0]), 2)
         nets[sm.number] = Network(
             [rng.normal(scale=1 / np.sqrt(a), size=(b, a))
              for a, b in zip(widths[:-1], widths[1:], strict=True)],
@@ -42,6 +47,9 @@ def run(robot: ICub | None = None, widths=WIDTHS, postures: int = 64, rounds: in
     robot = robot or ICub()
     rng = np.random.default_rng(seed)
     boundaries = {tuple(h): _boundary(robot, tuple(h), rng) for h in widths}
+    for h in widths[1:]:
+        for on in WIDE_ON:
+            boundaries[(tuple(h), on)] = _boundary(robot, tuple(h), rng, on)
     for folder in models:
         boundaries[folder] = Boundary.load(folder, robot=robot, dtype=np.float32)
     q = robot.sample(postures, seed).astype(np.float32)
@@ -73,7 +81,11 @@ def run(robot: ICub | None = None, widths=WIDTHS, postures: int = 64, rounds: in
 
 
 def _name(key) -> str:
-    return key if isinstance(key, str) else "-".join(map(str, key))
+    if isinstance(key, str):
+        return key
+    if isinstance(key[0], tuple):
+        return f"{'-'.join(map(str, key[0]))} on {', '.join(map(str, key[1]))}"
+    return "-".join(map(str, key))
 
 
 def _table(report: dict) -> None:

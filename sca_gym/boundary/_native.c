@@ -88,6 +88,21 @@ static inline __attribute__((always_inline)) int stage_ok(const int64_t *st, int
     return !bad && seen == D;
 }
 
+/* After the stage's tables (whose sizes stage_ok checked): each submodel's own hidden
+ * widths (K x 3, compiled.live_widths), within the padded ones and multiples of 8. */
+static inline __attribute__((always_inline)) const int64_t *live_widths(const int64_t *st) {
+    return st + 5 + 4 * st[0] + 3 * st[2] + st[3] + 6 * st[1] + 2 * st[4];
+}
+
+static inline __attribute__((always_inline)) int live_ok(const int64_t *lw, int64_t K,
+                                                         const int64_t *n) {
+    uint64_t bad = 0;
+    for (int64_t k = 0; k < K; k++)
+        for (int i = 0; i < 3; i++)
+            bad |= ((uint64_t)lw[3 * k + i] > (uint64_t)n[i]) | (uint64_t)(lw[3 * k + i] % 8);
+    return !bad;
+}
+
 #if defined(__clang__)
 #define SHUF2(x, y, ...) __builtin_shufflevector(x, y, __VA_ARGS__)
 #else
@@ -181,10 +196,15 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
                                           "of range");
         return 0;
     }
-    if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 2 * D ||
+    if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 2 * D + 3 * K ||
         PyArray_SIZE(p) != params + 33 * F + 3 * P + D * J) {
         PyErr_SetString(PyExc_TypeError,
                         "params and ints are not a packing of compiled.pack (sizes differ)");
+        return 0;
+    }
+    if (!live_ok(live_widths(st), K, iv + 2)) {
+        PyErr_SetString(PyExc_ValueError, "packed ints: a submodel's hidden width is over "
+                                          "the padded width or not a multiple of 8");
         return 0;
     }
     if (!indices) return 1; /* the single-posture kernel checks them as it reads them */

@@ -62,24 +62,24 @@ INLINE V TANH(V v) {
 }
 #endif
 
-/* h[i0 : i0 + L NV] = tanh(b + sum_j x[j] w[j, :]) with w input-major (n_in, n_out):
- * NV accumulators per row parity stay in registers over all rows. */
+/* h[i0 : i0 + L NV] = tanh(b + sum_j x[j] w[j, :]) with w input-major (n_in, rows of
+ * stride ld >= n_out): NV accumulators per row parity stay in registers over all rows. */
 #define TILE(NV) do {                                                                    \
         V a[NV], e[NV];                                                                  \
         for (int u = 0; u < NV; u++) { a[u] = LD(b + i0 + L * u); e[u] = BC(0); }        \
         for (int j = 0; j < n_in; j += 2) {                                              \
             const V xa = BC(x[j]), xb = BC(x[j + 1]);                                    \
-            const T *r = w + (long)j * n_out + i0;                                       \
+            const T *r = w + (long)j * ld + i0;                                          \
             for (int u = 0; u < NV; u++) {                                               \
                 a[u] += xa * LD(r + L * u);                                              \
-                e[u] += xb * LD(r + n_out + L * u);                                      \
+                e[u] += xb * LD(r + ld + L * u);                                         \
             }                                                                            \
         }                                                                                \
         for (int u = 0; u < NV; u++) ST(h + i0 + L * u, TANH(a[u] + e[u]));             \
     } while (0)
 
 INLINE void LAYER(T *restrict h, const T *restrict b, const T *restrict x,
-                  const T *restrict w, int n_in, int n_out) {
+                  const T *restrict w, int n_in, int n_out, int ld) {
     int i0 = 0;
     for (; i0 + 4 * L <= n_out; i0 += 4 * L) TILE(4);
     switch ((n_out - i0) / L) {
@@ -91,16 +91,17 @@ INLINE void LAYER(T *restrict h, const T *restrict b, const T *restrict x,
 }
 #undef TILE
 
-/* out[j] = sum_i w[j, i] g[i] (the transposed product, on the forward pass's rows while
- * they are in L1), L rows at a time, reduced into one vector. */
+/* out[j] = sum_i w[j, i] g[i] over i < n_in (the transposed product, on the forward
+ * pass's rows, of stride ld, while they are in L1), L rows at a time, reduced into one
+ * vector. */
 INLINE void BACK(T *restrict out, const T *restrict g, const T *restrict w, int n_rows,
-                 int n_in) {
+                 int n_in, int ld) {
     for (int j = 0; j < n_rows; j += L) {
         V a[L];
         for (int r = 0; r < L; r++) a[r] = BC(0);
         for (int i = 0; i < n_in; i += L) {
             const V gi = LD(g + i);
-            for (int r = 0; r < L; r++) a[r] += LD(w + (long)(j + r) * n_in + i) * gi;
+            for (int r = 0; r < L; r++) a[r] += LD(w + (long)(j + r) * ld + i) * gi;
         }
         ST(out + j, REDUCE(a));
     }
@@ -122,6 +123,8 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
     if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
     const int O = (int)st[1], Z = J + (int)st[4];
     if (!(O ? stage_ok(st, J, K) : st[4] == 0)) return -1;
+    const int64_t *lw = live_widths(st);
+    if (!live_ok(lw, K, ints + 2)) return -1;
     const T *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + K * n1,
             *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + K * n2, *b3 = w3 + (long)K * n2 * n3,
             *wo = b3 + K * n3, *bo = wo + K * n3;
@@ -148,19 +151,21 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         /* the first layer runs over this submodel's own rows (padded to even / to L) */
         const int rows = (int)n_used[k], even = (rows + 1) & ~1, lanes = (rows + L - 1) / L * L;
         for (int t = 0; t < lanes; t++) x[t] = z[used[k * W + t]];
-        LAYER(h1, b1 + k * n1, x, w1k, even, n1);
-        LAYER(h2, b2 + k * n2, h1, w2k, n1, n2);
-        LAYER(h3, b3 + k * n3, h2, w3k, n2, n3);
+        /* and each hidden layer up to this submodel's own width (the rest pads) */
+        const int m1 = (int)lw[3 * k], m2 = (int)lw[3 * k + 1], m3 = (int)lw[3 * k + 2];
+        LAYER(h1, b1 + k * n1, x, w1k, even, m1, n1);
+        LAYER(h2, b2 + k * n2, h1, w2k, m1, m2, n2);
+        LAYER(h3, b3 + k * n3, h2, w3k, m2, m3, n3);
         T acc = bo[k];
-        for (int i = 0; i < n3; i++) acc += wok[i] * h3[i];
+        for (int i = 0; i < m3; i++) acc += wok[i] * h3[i];
         gamma[k] = acc;
         if (!grad) continue;
-        for (int i = 0; i < n3; i++) g3[i] = wok[i] * ((T)1.0 - h3[i] * h3[i]);
-        BACK(g2, g3, w3k, n2, n3);
-        for (int i = 0; i < n2; i++) g2[i] *= (T)1.0 - h2[i] * h2[i];
-        BACK(g1, g2, w2k, n1, n2);
-        for (int i = 0; i < n1; i++) g1[i] *= (T)1.0 - h1[i] * h1[i];
-        BACK(x, g1, w1k, lanes, n1);
+        for (int i = 0; i < m3; i++) g3[i] = wok[i] * ((T)1.0 - h3[i] * h3[i]);
+        BACK(g2, g3, w3k, m2, m3, n3);
+        for (int i = 0; i < m2; i++) g2[i] *= (T)1.0 - h2[i] * h2[i];
+        BACK(g1, g2, w2k, m1, m2, n2);
+        for (int i = 0; i < m1; i++) g1[i] *= (T)1.0 - h1[i] * h1[i];
+        BACK(x, g1, w1k, lanes, m1, n1);
         T *outk = out + (long)k * J;
         if (!O) {
             for (int t = 0; t < rows; t++) outk[used[k * W + t]] = x[t];

@@ -56,6 +56,7 @@ def pack(fw: FusedWeights, stage=None) -> tuple[np.ndarray, np.ndarray]:
     joints, ``w2t`` (K, H1, H2), ``w3t`` (K, H2, H3). Then the tables of the points
     ``stage`` (:meth:`sca_gym.boundary.points.PointsStage.tables`; an empty one without
     a stage): the networks' inputs are then ``z = [q, d]`` and ``J`` is q's length.
+    Last, each submodel's own hidden widths (K, 3) (:func:`live_widths`).
 
     Hidden widths are padded with zero neurons to multiples of :data:`LANES` (50-30-10
     becomes 56-32-16) and the used joints with zero-weight entries to a multiple of
@@ -83,8 +84,24 @@ def pack(fw: FusedWeights, stage=None) -> tuple[np.ndarray, np.ndarray]:
         n_joints = stage.n_joints
     params = np.concatenate([np.ascontiguousarray(a).ravel() for a in parts] + [stage_floats])
     ints = np.concatenate([[k, width, p1, p2, p3, n_joints], [len(u) for u in used],
-                           index.ravel(), stage_ints])
+                           index.ravel(), stage_ints, live_widths(fw).ravel()])
     return np.ascontiguousarray(params, dtype=fw.w1.dtype), ints.astype(np.int64)
+
+
+def live_widths(fw: FusedWeights) -> np.ndarray:
+    """(K, 3) each submodel's own hidden widths, rounded up to :data:`LANES`: past its
+    last neuron with a weight in, a bias or a weight out, a layer holds only the zero
+    neurons that pad it to the widest network's width. A neuron there outputs tanh(0) = 0
+    and carries no gradient, so the single-posture kernel stops each layer at the
+    submodel's width: a set whose arm networks are wider than the others' costs the
+    arms alone (the last block of ints; the batch kernels run the padded widths)."""
+    def live(w_in, b, w_out):  # (K, H, n_in), (K, H), (K, n_out, H)
+        alive = (w_in != 0).any(axis=2) | (b != 0) | (w_out != 0).any(axis=1)
+        last = np.where(alive.any(axis=1), alive.shape[1] - np.argmax(alive[:, ::-1], axis=1), 0)
+        return np.array([_round_up(int(n), LANES) for n in last])
+
+    return np.stack([live(fw.w1, fw.b1, fw.w2), live(fw.w2, fw.b2, fw.w3),
+                     live(fw.w3, fw.b3, fw.w[:, None, :])], axis=1)
 
 
 _KERNELS: dict | None = None
