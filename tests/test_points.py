@@ -199,6 +199,21 @@ def test_batch_and_torch_paths(networks, robot):
     q = robot.sample(300, 7).astype(np.float32)
     b = Boundary(networks, robot, dtype=np.float32)
     single = np.array([b.gamma(x) for x in q[:5]])
-    np.testing.assert_allclose(b.gamma(q)[:5], single, atol=1e-4)  # numpy serves batches
-    with pytest.raises(ValueError, match="torch"):
-        Boundary(networks, robot, backend="torch")
+    np.testing.assert_allclose(b.gamma(q)[:5], single, atol=1e-4)
+    # the torch backend's points stage (blocks of postures, one of them partial) is the
+    # numpy one: Gamma, and the chain rule with its exact zeros
+    pytest.importorskip("torch")
+    from sca_gym.boundary import points_torch
+
+    q64 = robot.sample(70, 8)
+    g, grad = Boundary(networks, robot, backend="numpy").gamma_and_grad(q64)
+    block, points_torch.CPU_BLOCK = points_torch.CPU_BLOCK, 32
+    try:
+        tb = Boundary(networks, robot, backend="torch")
+    finally:
+        points_torch.CPU_BLOCK = block
+    tg, tgrad = tb.gamma_and_grad(q64)
+    np.testing.assert_allclose(tg, g, atol=1e-12)
+    np.testing.assert_allclose(tgrad, grad, atol=1e-10)
+    assert ((tgrad == 0) == (grad == 0)).all()
+    assert tb.gamma_and_grad(q64[:0])[1].shape == (0, 10, 29)

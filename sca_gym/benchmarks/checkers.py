@@ -6,7 +6,7 @@ On the same uniform random whole-body postures, in one process, it times
   float32) single postures (backend "numba" runs the native C kernel where it is built;
   then the numba-loop kernel, its fallback, is timed beside it); numpy (both dtypes),
   numba float32 (Gamma alone in the native batch kernel) and torch batches on CPU, and
-  torch on CUDA when present (torch: for networks on the joints alone);
+  torch on CUDA when present;
 * :class:`MeshChecker` exact (every pair's mesh distance) and cascade (exact labels);
 * PyBullet ``getClosestPoints`` over the same link pairs (:class:`BulletChecker`);
 
@@ -133,10 +133,9 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
     batches = [("numpy batch", boundary, qb),
                ("numpy batch float32", Boundary.load(models, margin, robot, backend="numpy",
                                                      dtype=np.float32), qb32)]
-    if boundary.stage is None:  # the torch backend takes networks on joints alone
-        batches.append(("torch batch cpu float32",
-                        Boundary.load(models, margin, robot, backend="torch",
-                                      dtype=np.float32), qb32))
+    batches.append(("torch batch cpu float32",
+                    Boundary.load(models, margin, robot, backend="torch", dtype=np.float32),
+                    qb32))
     # Gamma alone in the native batch kernel (its gradients: numpy)
     batches.append(("numba batch float32", numba32, qb32))
     for name, b, data in batches:
@@ -144,7 +143,7 @@ def run(robot: ICub, postures: int = 100, batch: int = 200_000, seed: int = 0,
         gg = _throughput(b.gamma_and_grad, data)
         rows[f"learned {name}"] = {"per_posture_s": 1 / g, "postures_per_s": g,
                                    "postures_per_s_with_grad": gg, **score}
-    if torch.cuda.is_available() and boundary.stage is None:
+    if torch.cuda.is_available():
         b = Boundary.load(models, margin, robot, backend="torch", device="cuda",
                           dtype=np.float32)
         data = torch.as_tensor(qb, device="cuda", dtype=torch.float32)

@@ -77,8 +77,9 @@ class Boundary:
         backend: "native" (default: the compiled single-posture path, the C kernel
             where the package built it, else numba loops; float32 batches of Gamma alone
             in the native batch kernel, other batches in numpy; fastest in float32),
-            "numpy" (numpy throughout) or "torch" (batches on ``device``; single
-            postures use numpy). "numba" is accepted as the old name of "native".
+            "numpy" (numpy throughout) or "torch" (batches on ``device``, the points
+            stage too (:mod:`.points_torch`); single postures use numpy). "numba" is
+            accepted as the old name of "native".
             :attr:`kernel` says which single-posture kernel serves.
         device: torch device for the torch backend ("cpu" or "cuda").
         dtype: np.float64 (default) or np.float32.
@@ -136,9 +137,6 @@ class Boundary:
         self.notes: str | None = None
         self._numpy = NumpyKernel(self.weights)
         if self.stage is not None:
-            if backend == "torch":
-                raise ValueError("backend 'torch' does not take networks on point "
-                                 "distances yet; use 'native' or 'numpy'")
             self._numpy = PointsKernel(self.stage, self._numpy)
         self._numba = None
         if backend == "native":
@@ -154,6 +152,10 @@ class Boundary:
         self._single = self._numba or self._numpy
         self._rows_of: dict[tuple, np.ndarray] = {}
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
+        if self._torch is not None and self.stage is not None:
+            from .points_torch import TorchPointsKernel
+
+            self._torch = TorchPointsKernel(self.stage, self._torch)
 
     @classmethod
     def load(cls, name: str = "icub_v2_5", margin: str = "1cm", robot: ICub | None = None,

@@ -15,8 +15,10 @@ layer is reduced to ``Gamma = (w_free - w_collided) . h3 + (b_free - b_collided)
 
 Networks of other hidden widths stack at the widest ones: a narrower network gets
 padding units with zero weights in and out and zero bias. Each is tanh(0) = 0 and feeds
-nothing, so Gamma and its gradient are those of the network itself, exactly; the kernel
-pays for the widest network in every submodel.
+nothing, so Gamma and its gradient are those of the network itself, exactly. The
+batch kernels pay for the widest network in every submodel; the single-posture native
+kernel stops each submodel's layers at its own width
+(:func:`sca_gym.boundary.compiled.live_widths`).
 """
 
 from __future__ import annotations
