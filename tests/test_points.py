@@ -128,6 +128,28 @@ def test_lever_bounds_bound_every_distance_rate(networks, robot):
         assert (lever[np.abs(rate) > 1e-9] > 0).all()
 
 
+def test_rate_bounds_bound_every_distance_rate_and_acceleration(networks, robot):
+    """Along any joint direction u: |d'| <= g and |d''| <= c + g^2 / d (the native
+    certifier's linearisation of each distance along a segment)."""
+    stage = Boundary(networks, robot, backend="numpy").stage
+    rng = np.random.default_rng(6)
+    h, worst = 1e-3, 0.0
+    for trial in range(40):
+        u = rng.normal(size=29)
+        if trial % 2:
+            u[rng.random(29) < 0.7] = 0.0  # along a few joints only
+        u /= np.linalg.norm(u)
+        x = robot.sample(1, trial)[0]
+        d = stage.z(x + np.array([-h, 0.0, h])[:, None] * u)[:, 29:]
+        rate, accel = (d[2] - d[0]) / (2 * h), (d[2] - 2 * d[1] + d[0]) / h**2
+        g, c = stage.rate_bounds(u)
+        assert (np.abs(rate) <= g + 1e-6).all()
+        bound = c + g**2 / d[1]
+        assert (np.abs(accel) <= bound + 1e-4).all()
+        worst = max(worst, float((np.abs(accel) / np.maximum(bound, 1e-12)).max()))
+    assert worst > 0.05  # and not vacuous
+
+
 def test_certificates_hold_along_the_segment(networks, robot):
     """The Lipschitz bound over a box exceeds every directional rate of Gamma inside
     it, and a segment the native certifier passes keeps every Gamma above the margin."""
@@ -161,6 +183,19 @@ def test_certificates_hold_along_the_segment(networks, robot):
             passed += 1
             assert dense.min() > margin
     assert passed > 5
+    # tight margins: a margin just above the segment's sampled minimum of one submodel
+    # is never certified, one just below it mostly is (the pieces shrink towards it)
+    tight = 0
+    for _ in range(20):
+        q1 = robot.sample(1, rng)[0]
+        q2 = np.clip(q1 + rng.normal(size=29) * 0.1, robot.lower, robot.upper)
+        low = b.gamma(q1 + np.linspace(0, 1, 2001)[:, None] * (q2 - q1)).min(axis=0)
+        k = rng.integers(10)
+        above = low - 0.5
+        above[k] = low[k] + 1e-3
+        assert not certify(q1, q2, params, ints, np.arange(10), above, 1e-5)[0]
+        tight += certify(q1, q2, params, ints, np.arange(10), low - 0.02, 1e-5)[0]
+    assert tight >= 15
 
 
 def test_model_files_round_trip_and_boundary_load(networks, robot, tmp_path):

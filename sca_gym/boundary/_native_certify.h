@@ -59,7 +59,10 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
     const int64_t J = iv[5];
     const int K = (int)iv[0], W = (int)iv[1], n1 = (int)iv[2], n2 = (int)iv[3],
               n3 = (int)iv[4];
-    const int64_t *used = iv + 6 + K + (int64_t)k * W;
+    const int64_t *used = iv + 6 + K + (int64_t)k * W, rows = iv[6 + k];
+    /* this submodel's own widths; the rows keep the padded strides n1, n2, n3 */
+    const int64_t *lw = live_widths(iv + 6 + K + (int64_t)K * W) + 3 * k;
+    const int m1 = (int)lw[0], m2 = (int)lw[1], m3 = (int)lw[2];
     const double *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + (long)K * n1,
                  *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + (long)K * n2,
                  *b3 = w3 + (long)K * n2 * n3, *wo = b3 + (long)K * n3, *bo = wo + (long)K * n3;
@@ -69,13 +72,13 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
         hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH];
     /* layer 1: the point, the box and the direction at once */
     double zl[MAX_WIDTH];
-    for (int o = 0; o < n1; o++)
+    for (int o = 0; o < m1; o++)
         h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0, zl[o] = 0.0;
-    for (int t = 0; t < W; t++) {
+    for (int t = 0; t < rows; t++) { /* past rows: padding, zero weights */
         const double xt = x[used[t]], ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
         const double *row = w1 + (long)t * n1;
         if (used[t] < J)
-            for (int o = 0; o < n1; o++) {
+            for (int o = 0; o < m1; o++) {
                 h[o] += row[o] * xt;
                 zc[o] += row[o] * ct;
                 zr[o] += fabs(row[o]) * rt;
@@ -83,7 +86,7 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
             }
         else {
             const double kt = kappa[used[t]];
-            for (int o = 0; o < n1; o++) {
+            for (int o = 0; o < m1; o++) {
                 h[o] += row[o] * xt;
                 zc[o] += row[o] * ct;
                 zr[o] += fabs(row[o]) * rt;
@@ -93,8 +96,8 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
             }
         }
     }
-    for (int o = 0; o < n1; o++) zr[o] += fabs(zl[o]) * h_half, v[o] = fabs(v[o]) + vn[o];
-    const int widths[3] = {n1, n2, n3};
+    for (int o = 0; o < m1; o++) zr[o] += fabs(zl[o]) * h_half, v[o] = fabs(v[o]) + vn[o];
+    const int widths[3] = {m1, m2, m3}, strides[3] = {n1, n2, n3};
     const double *ws[2] = {w2, w3}, *bs[2] = {b2, b3};
     for (int layer = 0; layer < 3; layer++) {
         const int n = widths[layer];
@@ -108,11 +111,11 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
             v[o] = (1.0 - s * s) * fabs(v[o]);
         }
         if (layer == 2) break;
-        const int m = widths[layer + 1];
+        const int m = widths[layer + 1], ld = strides[layer + 1];
         const double *w = ws[layer], *b = bs[layer];
         for (int o = 0; o < m; o++) h2[o] = zc[o] = b[o], zr[o] = 0.0, vn[o] = 0.0;
         for (int i = 0; i < n; i++) {
-            const double *row = w + (long)i * m;
+            const double *row = w + (long)i * ld;
             for (int o = 0; o < m; o++) {
                 h2[o] += row[o] * h[i];
                 zc[o] += row[o] * hc[i];
@@ -123,7 +126,7 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
         for (int o = 0; o < m; o++) h[o] = h2[o], v[o] = vn[o];
     }
     double g = bo[k], L = 0.0;
-    for (int i = 0; i < n3; i++) g += wo[i] * h[i], L += fabs(wo[i]) * v[i];
+    for (int i = 0; i < m3; i++) g += wo[i] * h[i], L += fabs(wo[i]) * v[i];
     *gamma = g;
     *bound = L;
 }
@@ -142,25 +145,54 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     const double *sp = p + K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1),
                  *lever = sp + 33 * st[2] + 3 * st[3];
     double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z], kappa[MAX_Z];
-    double g[O ? D : 1], lam[O ? D : 1], vel[O ? 3 * MAX_STAGE_POINTS : 1];
+    double g[O ? D : 1], curv[O ? D : 1], vel[O ? 3 * MAX_STAGE_POINTS : 1];
     double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
         pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 3 * MAX_Z : 1];
     double length = 0.0;
     for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
     length = sqrt(length);
     for (int j = 0; j < J; j++) u[j] = length > 0.0 ? delta[j] / length : 0.0;
-    /* per distance: g, the bound on its rate along u; lam, its largest lever arm; with
-     * s1 = |u|_1 its second derivative along u is at most 4 lam s1^2 + g^2 / d */
-    double s1 = 0.0;
-    for (int j = 0; j < J; j++) s1 += fabs(u[j]);
-    for (int i = 0; i < D; i++) {
-        g[i] = 0.0, lam[i] = 0.0;
-        for (int j = 0; j < J; j++) {
-            const double l = lever[(long)i * J + j];
-            g[i] += l * fabs(u[j]);
-            lam[i] = l > lam[i] ? l : lam[i];
+    /* Per distance i between points a and b: g, the bound on its rate along u, and curv,
+     * on its points' accelerations. On a serial chain, with l_j >= |p - o_j| the lever
+     * arms (non-increasing towards the point) and s = sum |u_j| over the chain's joints,
+     * |d(w_j x (p - o_j))/ds| <= 2 s l_j, so |p''| <= 2 s sum_j |u_j| l_j = 2 s g_p; and
+     * d'' <= |p_a'' - p_b''| + |p_a' - p_b'|^2 / d <= curv + g^2 / d. */
+    const int64_t *stc = st + 5, *stf = stc + 4 * st[0];
+    const int64_t *sto = stf + 3 * st[2] + st[3];
+    for (int o = 0; o < O; o++) {
+        const int64_t *e = sto + 6 * o;
+        double s_side[2] = {0.0, 0.0};
+        signed char side_of[J]; /* 1: chain a, 2: chain b, 3: both */
+        for (int j = 0; j < J; j++) side_of[j] = 0;
+        for (int side = 0; side < 2; side++) {
+            const int64_t *c = stc + 4 * e[1 + side];
+            for (int64_t f = c[0]; f < c[0] + c[1]; f++) {
+                const int64_t idx = stf[3 * f + 1];
+                if (idx < 0 || side_of[idx] & (1 << side)) continue;
+                side_of[idx] |= (signed char)(1 << side);
+                s_side[side] += fabs(u[idx]);
+            }
+        }
+        for (int64_t i = e[3] - J; i < e[3] - J + e[4]; i++) {
+            double ga = 0.0, gb = 0.0;
+            g[i] = 0.0;
+            for (int j = 0; j < J; j++) {
+                const double l = lever[(long)i * J + j] * fabs(u[j]);
+                g[i] += l;
+                /* a joint on both chains: its lever sum counted on both sides */
+                if (side_of[j] & 1) ga += l;
+                if (side_of[j] & 2) gb += l;
+            }
+            curv[i] = 2.0 * (s_side[0] * ga + s_side[1] * gb);
         }
     }
+    /* the rows whose networks read distances: a piece left with none of them open
+     * skips the points stage */
+    uint64_t reads = 0;
+    const int64_t *outs = st + 5 + 4 * st[0] + 3 * st[2] + st[3];
+    for (int i = 0; i < n_rows; i++)
+        for (int o = 0; o < O; o++)
+            if (outs[6 * o] == rows[i]) reads |= (uint64_t)1 << i;
     double stack_a[CERTIFY_STACK], stack_b[CERTIFY_STACK];
     uint64_t stack_mask[CERTIFY_STACK];
     int top = 0;
@@ -178,13 +210,13 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             r[j] = 0.5 * fabs(qb - qa);
         }
         const double half = 0.5 * (b - a) * length; /* the piece's half-length */
-        if (O) { /* x and c are the same posture, the piece's midpoint: one stage */
+        if (mask & reads) { /* x and c are the same posture, the piece's midpoint */
             points_forward_f64(x, J, st, sp, fr, wax, pts, ud, x);
             points_rates_f64(st, fr, wax, pts, ud, u, u + J, vel);
             for (int i = 0; i < J + D; i++) c[i] = x[i];
             for (int i = 0; i < D; i++) {
                 const double dmin = x[J + i] - g[i] * half;
-                const double kap = dmin > 1e-9 ? 4.0 * lam[i] * s1 * s1 + g[i] * g[i] / dmin
+                const double kap = dmin > 1e-9 ? curv[i] + g[i] * g[i] / dmin
                                                 : 1e30;
                 r[J + i] = 0.5 * kap * half * half, kappa[J + i] = kap * half;
             }

@@ -213,6 +213,26 @@ class PointsStage:
                         f = chain.parent[f]
         return out
 
+    def rate_bounds(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(g, c)`` (D,) along the joint direction u (J,), everywhere: ``|d_i'| <= g_i``
+        and ``|d_i''| <= c_i + g_i^2 / d_i`` (the native certifier's linearisation).
+
+        With ``l_j >= |p - o_j|`` a point's lever arms (:meth:`lever_bounds`, which do
+        not grow towards the point) and ``s = sum |u_j|`` over its chain's joints, each
+        column of the point's Jacobian changes as ``|d(w_j x (p - o_j))/ds| <= 2 s l_j``
+        (the axis turns with the joints before j, the point moves relative to o_j), so
+        ``|p''| <= 2 s sum_j |u_j| l_j``. For ``d = |p_a - p_b|``,
+        ``d'' <= |p_a'' - p_b''| + |p_a' - p_b'|^2 / d``."""
+        lever = self.lever_bounds() * np.abs(u)
+        g, c = lever.sum(axis=1), np.zeros(len(lever))
+        for o in self.outputs:
+            rows = slice(o.offset - self.n_joints, o.offset - self.n_joints + len(o.pairs))
+            for chain in (self.chains[o.a], self.chains[o.b]):
+                on = np.zeros(self.n_joints, dtype=bool)
+                on[chain.index[chain.index >= 0]] = True
+                c[rows] += 2.0 * np.abs(u)[on].sum() * lever[rows][:, on].sum(axis=1)
+        return g, c
+
     def tables(self) -> tuple[np.ndarray, np.ndarray]:
         """``(ints, floats)`` of the native kernel (layout in ``_native_points.h``)."""
         head, chains, frames, pframe, outs, pairs = [], [], [], [], [], []
