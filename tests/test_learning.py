@@ -243,7 +243,8 @@ def test_a_study_variant_is_judged_by_bucket_and_resumes(data, tmp_path, monkeyp
 
 
 def test_a_recipe_sets_training_options_per_submodel(tmp_path):
-    # options_of overrides any option for one submodel, its folder included
+    # options_of overrides any option for one submodel, its folder included; a set's
+    # train_of overrides them for that set's network alone
     from sca_gym.learning.recipe import Recipe
 
     path = tmp_path / "recipe.json"
@@ -251,12 +252,19 @@ def test_a_recipe_sets_training_options_per_submodel(tmp_path):
         "train": {"size": 300, "seed": 0, "at_limits": 0.25, "folder": "train-at-limits",
                   "size_of": {"1": 600},
                   "options_of": {"1": {"at_limits": 0.0, "folder": "train"}}},
-        "tests": {}, "sets": {}}))
+        "tests": {}, "sets": {"nn-1cm": {"margin": 0.01, "submodels": [1, 4], "train_of": {
+            "1": {"size": 1200, "folder": "train-large"}}}, "nn-3cm": {
+                "margin": 0.03, "submodels": [1]}}}))
     recipe = Recipe.read(str(path))
     assert recipe.train_options(1) == {"size": 600, "seed": 0, "at_limits": 0.0}
     assert recipe.train_options(4) == {"size": 300, "seed": 0, "at_limits": 0.25}
     assert recipe.train_folder("data", 1) == os.path.join("data", "train", "sm01")
     assert recipe.train_folder("data", 4) == os.path.join("data", "train-at-limits", "sm04")
+    assert recipe.train_options(1, "nn-1cm") == {"size": 1200, "seed": 0, "at_limits": 0.0}
+    assert recipe.train_folder("data", 1, "nn-1cm") == os.path.join("data", "train-large",
+                                                                      "sm01")
+    assert recipe.train_options(1, "nn-3cm") == recipe.train_options(1)
+    assert recipe.train_options(4, "nn-1cm") == recipe.train_options(4)
 
 
 def _rebuild_command(tmp_path, recipe: dict):

@@ -29,7 +29,8 @@ class Recipe:
 
     #: dataset options of the training sets; "folder": where under DATA_ROOT they go
     #: (default "train"); "size_of": {submodel: size}; "options_of": {submodel: {option:
-    #: value}}, any of them (the folder included) for that submodel alone
+    #: value}}, any of them (the folder included) for that submodel alone; a set's
+    #: "train_of": {submodel: {option: value}} overrides them for that set's network
     train: dict
     tests: dict  #: kind -> dataset options of a held-out set
     sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
@@ -49,23 +50,26 @@ class Recipe:
         return cls(raw["train"], raw["tests"], raw["sets"], raw.get("geometry", "exact"),
                    raw.get("torch_threads"))
 
-    def train_options(self, number: int) -> dict:
-        opts = {k: v for k, v in self._train_of(number).items() if k != "folder"}
+    def train_options(self, number: int, name: str | None = None) -> dict:
+        """Dataset options of submodel ``number``'s training set (in set ``name``)."""
+        opts = {k: v for k, v in self._train_of(number, name).items() if k != "folder"}
         opts["size"] = int(opts["size"])
         return opts
 
-    def _train_of(self, number: int) -> dict:
+    def _train_of(self, number: int, name: str | None = None) -> dict:
         opts = {k: v for k, v in self.train.items() if k not in ("size_of", "options_of")}
         if str(number) in self.train.get("size_of", {}):
             opts["size"] = self.train["size_of"][str(number)]
         opts.update(self.train.get("options_of", {}).get(str(number), {}))
+        if name is not None:
+            opts.update(self.sets[name].get("train_of", {}).get(str(number), {}))
         return opts
 
-    def train_folder(self, data_root: str, number: int) -> str:
+    def train_folder(self, data_root: str, number: int, name: str | None = None) -> str:
         """The training set's folder: ``DATA_ROOT/<folder>[-<geometry>]/smNN``."""
         suffix = "" if self.geometry == "exact" else f"-{self.geometry}"
-        return os.path.join(data_root, self._train_of(number).get("folder", "train") + suffix,
-                            f"sm{number:02d}")
+        folder = self._train_of(number, name).get("folder", "train")
+        return os.path.join(data_root, folder + suffix, f"sm{number:02d}")
 
     def hidden(self, name: str, number: int) -> tuple[int, ...]:
         spec = self.sets[name]
@@ -151,13 +155,15 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     tests_dir = os.path.join(out, "testsets" + suffix)  # one folder per geometry
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
-    train_sets: dict[int, tuple[str, str]] = {}  # submodel: (folder, content hash)
+    train_sets: dict[str, str] = {}  # folder: content hash
+    for name, spec in recipe.sets.items():
+        for k in filter(keep, spec["submodels"]):
+            folder = recipe.train_folder(data_root, k, name)
+            if folder not in train_sets:
+                generate_dataset(_config(k, recipe.train_options(k, name), recipe.geometry),
+                                 folder, workers=workers, progress=progress, log=log)
+                train_sets[folder] = load_dataset(folder).content_hash
     for k in filter(keep, recipe.tested()):
-        if k in recipe.submodels():
-            folder = recipe.train_folder(data_root, k)
-            generate_dataset(_config(k, recipe.train_options(k), recipe.geometry), folder,
-                             workers=workers, progress=progress, log=log)
-            train_sets[k] = folder, load_dataset(folder).content_hash
         for kind, options in recipe.tests.items():
             packed = os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz")
             config = _config(k, options, recipe.geometry)
@@ -179,7 +185,8 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             os.makedirs(target, exist_ok=True)
             write_json({"margin_m": margin, **described}, os.path.join(target, SET_FILE))
         for k in filter(keep, spec["submodels"]):
-            data, data_hash = train_sets[k]
+            data = recipe.train_folder(data_root, k, name)
+            data_hash = train_sets[data]
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=float(spec.get("max_minutes", max_minutes)))
@@ -206,7 +213,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             model.card["recipe"] = {"file": os.path.basename(recipe_path), "set": name,
                                     "dataset_command": shlex.join(
                                         ["sca-gym", "dataset", "--submodel", str(k),
-                                         *_dataset_args(recipe.train_options(k)),
+                                         *_dataset_args(recipe.train_options(k, name)),
                                          *_dataset_args({"geometry": recipe.geometry}
                                                         if suffix else {}),
                                          "--out", data])}
