@@ -282,9 +282,12 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     # second run trains nothing.
     recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100, "at_limits": 0.25,
                         "folder": "train-at-limits", "size_of": {"9": 400}},
-              "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
+              "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100},
+                        "collided": {"size": 50, "seed": 1100, "chunk_size": 50,
+                                     "balance": "none", "ratios": [1, 0, 0], "budget": 500}},
               "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "mirrored": [10],
-                                  "hidden": [8, 4], "max_epochs": 3, "max_minutes": 2}}}
+                                  "hidden": [8, 4], "max_epochs": 3, "max_minutes": 2,
+                                  "also_judged_at": [0.03]}}}
     path, out, data, argv = _rebuild_command(tmp_path, recipe)
     assert main(argv) == 0
     card_path = out / "nn-1cm" / "sm09.json"
@@ -294,6 +297,12 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     assert card["ground_truth"] == {"geometry": "exact", "collided_below_m": 0.01,
                                     "sampling": "perturbation", "at_limits": 0.25}
     assert card["metrics"]["balanced"]["sampling"] == "perturbation"
+    # uniform postures that collide: every record collided; not judged at 3 cm, where
+    # they would be a biased sample of the collided postures
+    collided = card["metrics"]["collided"]
+    assert collided["samples"] == 50 and collided["TN"] + collided["FP"] == 1.0  # free: positive
+    assert "collided_truth_3cm" not in card["metrics"]
+    assert "balanced_truth_3cm" in card["metrics"]
     assert "--size 400" in card["recipe"]["dataset_command"]
     assert "--at-limits 0.25" in card["recipe"]["dataset_command"]
     assert card["dataset"]["path"] == str(data / "train-at-limits" / "sm09")

@@ -115,6 +115,14 @@ def _config(number: int, options: dict, geometry: str):
     return DatasetConfig(submodel=number, geometry=geometry, **opts)
 
 
+def _judges(config, margin: float) -> bool:
+    """Whether a held-out set drawn with ``config`` judges a network at ``margin``: a
+    set of collided postures only (ratios 1, 0, 0: uniform postures kept while they
+    collide) holds those below its own margin, a biased sample of any wider one's."""
+    only_collided = config.ratios is not None and not any(config.ratios[1:])
+    return not only_collided or margin <= config.margin
+
+
 def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn",
                 pairs: list[str] | None = None) -> bool:
     if not os.path.exists(card_path):
@@ -206,8 +214,10 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             model = load_model(target, k, robot)
             truths = {"": margin, **{f"_truth_{t * 100:g}cm": t
                                      for t in spec.get("also_judged_at", [])}}
-            for kind in recipe.tests:
+            for kind, options in recipe.tests.items():
                 for tag, at in truths.items():
+                    if not _judges(_config(k, options, recipe.geometry), at):
+                        continue
                     model.card["metrics"][kind + tag] = evaluate_model(
                         model, os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz"), at)
             model.card["recipe"] = {"file": os.path.basename(recipe_path), "set": name,

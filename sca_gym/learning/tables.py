@@ -7,11 +7,12 @@ import os
 
 import numpy as np
 
+from ..dataset import load_dataset
 from ..submodels import SUBMODELS
 from .evaluate import evaluate_boundary, gamma_margin_rates
 from .paper import TABLE_VI, paper_row
 
-_KINDS = ("balanced", "uniform", "rejection", "limits")
+_KINDS = ("balanced", "uniform", "rejection", "limits", "collided")
 
 
 def _cell(v, digits: int = 4) -> str:
@@ -29,7 +30,9 @@ def testsets_folder(boundary) -> str:
 def models_table(boundary) -> str:
     """Markdown: per submodel its network, the committed held-out sets' accuracy, TPR,
     TNR, the near bucket called free (1 to 5 cm), the rejection-sampled accuracy, the
-    false-free rates of the uniform and the joint-limit sets (half the joints at a
+    false-free rates of uniform postures (on the ``collided`` set, uniform postures
+    drawn until 5000 collide, where there is one; else on the uniform set's collided
+    records, 110 to 17,000 of them) and of the joint-limit set (half the joints at a
     limit, where saturating policies go), and the paper's test accuracy / TNR; then the
     means. A set a card has no metrics of is judged through the set's fused Gamma."""
     testsets = testsets_folder(boundary)
@@ -54,7 +57,10 @@ def models_table(boundary) -> str:
             net, params = f"mirror of {sm.mirror_of}", "-"
         if boundary.margins[sm.number] != boundary.margin:
             net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
-        b, u, r, lim = (m.get(kind, {}) for kind in _KINDS)
+        b, u, r, lim, col = (m.get(kind, {}) for kind in _KINDS)
+        path = os.path.join(testsets, f"sm{sm.number:02d}-collided.npz")
+        if col and col["margin_m"] <= load_dataset(path).config.margin:
+            u = col  # the same rate, on more collided postures (all collided at margin_m)
         near = b.get("by_bucket", {}).get("near")
         ref = paper_row(TABLE_VI, sm.number)
         means.append([b.get("accuracy", np.nan), b.get("TNR", np.nan),

@@ -23,11 +23,15 @@ card = json.load(open(f"models/icub_v2_5/nn-3cm/sm{k:02d}.json"))["dataset"]
 manifest = json.load(open(os.path.join(src, "manifest.json")))
 if manifest["records"] == card["records"]:
     sys.exit(f"{src} holds {card['records']} records already")
-shutil.copytree(src, dst)
+if not os.path.exists(dst):
+    shutil.copytree(src, dst)
 assert load_dataset(dst).manifest["records"] == manifest["records"]
-before = manifest.pop("grown_from")[0]
+*earlier, before = manifest.pop("grown_from")  # the last size it grew from
+if earlier:  # the chunks it kept from before that carry those sizes' keys
+    manifest["grown_from"] = earlier
 for i in range(before["chunks"], manifest["chunks"]):
-    os.remove(chunk_path(src, i))
+    if os.path.exists(chunk_path(src, i)):
+        os.remove(chunk_path(src, i))
 manifest["config"]["size"] = before["size"]
 manifest.update(config_key=before["config_key"], chunks=before["chunks"],
                 records=before["size"], counts=card["counts"], bucket_counts=card["counts"],
