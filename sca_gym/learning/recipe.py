@@ -1,14 +1,15 @@
 """The recipe of a shipped model collection, as data, and the run that rebuilds it.
 
 A recipe (``models/<robot>/recipe.json``) says, per submodel, how large its training
-dataset is and how it is drawn; which held-out test sets are drawn and how; and, per model set
-(``nn-1cm``, ``nn-3cm``), the collided threshold, the submodels and each one's hidden
-widths, method and, where a set's network wants other data than the others', its own
-training set (``train_of``). :func:`rebuild` runs it: it generates every dataset (resuming or growing what is
-on disk; under ``DATA_ROOT/<train folder>/smNN``, suffixed ``-<geometry>`` for another
-geometry than the exact meshes), packs the test sets, trains each network whose card
-does not already record the recipe's configuration on the same data, and records the
-held-out metrics in the cards. Interrupted, the same call goes on where it stopped.
+dataset is and how it is drawn; which held-out test sets are drawn and how; and, per
+model set (``nn-1cm``, ``nn-3cm``), the collided threshold, the submodels and each
+one's hidden widths, method and, where a set's network wants other data than the
+others', its own training set (``train_of``). :func:`rebuild` runs it: it generates
+every dataset (resuming or growing what is on disk; under ``DATA_ROOT/<train
+folder>/smNN``, suffixed ``-<geometry>`` for another geometry than the exact meshes),
+packs the test sets, trains each network whose card does not already record the
+recipe's configuration on the same data, and records the held-out metrics in the
+cards. Interrupted, the same call goes on where it stopped.
 """
 
 from __future__ import annotations
