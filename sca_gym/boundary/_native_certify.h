@@ -189,10 +189,9 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     /* the rows whose networks read distances: a piece left with none of them open
      * skips the points stage */
     uint64_t reads = 0;
-    const int64_t *outs = st + 5 + 4 * st[0] + 3 * st[2] + st[3];
     for (int i = 0; i < n_rows; i++)
         for (int o = 0; o < O; o++)
-            if (outs[6 * o] == rows[i]) reads |= (uint64_t)1 << i;
+            if (sto[6 * o] == rows[i]) reads |= (uint64_t)1 << i;
     double stack_a[CERTIFY_STACK], stack_b[CERTIFY_STACK];
     uint64_t stack_mask[CERTIFY_STACK];
     int top = 0;

@@ -86,10 +86,6 @@ class Recipe:
         """The named point distances of an nn-points network (None: all 169)."""
         return self.sets[name].get("point_pairs_of", {}).get(str(number))
 
-    def submodels(self) -> list[int]:
-        """Submodels with a network of their own in some set."""
-        return sorted({k for spec in self.sets.values() for k in spec["submodels"]})
-
     def tested(self) -> list[int]:
         """Submodels with held-out sets: the trained ones and the mirrored ones."""
         return sorted({k for spec in self.sets.values()
@@ -117,7 +113,7 @@ def _config(number: int, options: dict, geometry: str):
     return DatasetConfig(submodel=number, geometry=geometry, **opts)
 
 
-def _judges(config, margin: float) -> bool:
+def judges(config, margin: float) -> bool:
     """Whether a held-out set drawn with ``config`` judges a network at ``margin``: a
     set of collided postures only (ratios 1, 0, 0: uniform postures kept while they
     collide) holds those below its own margin, a biased sample of any wider one's."""
@@ -218,7 +214,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                      for t in spec.get("also_judged_at", [])}}
             for kind, options in recipe.tests.items():
                 for tag, at in truths.items():
-                    if not _judges(_config(k, options, recipe.geometry), at):
+                    if not judges(_config(k, options, recipe.geometry), at):
                         continue
                     model.card["metrics"][kind + tag] = evaluate_model(
                         model, os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz"), at)

@@ -11,6 +11,7 @@ from ..dataset import load_dataset
 from ..submodels import SUBMODELS
 from .evaluate import evaluate_boundary, gamma_margin_rates
 from .paper import TABLE_VI, paper_row
+from .recipe import judges
 
 _KINDS = ("balanced", "uniform", "rejection", "limits", "collided")
 
@@ -45,7 +46,8 @@ def models_table(boundary) -> str:
         m = dict(card.get("metrics", {})) if card is not None else {}
         for kind in _KINDS:  # mirrored submodels, sets newer than the card
             path = os.path.join(testsets, f"sm{sm.number:02d}-{kind}.npz")
-            if kind not in m and os.path.exists(path):
+            if (kind not in m and os.path.exists(path)
+                    and judges(load_dataset(path).config, boundary.margins[sm.number])):
                 m[kind] = evaluate_boundary(boundary, sm.number, path,
                                             boundary.margins[sm.number])
         if card is not None:
@@ -58,9 +60,7 @@ def models_table(boundary) -> str:
         if boundary.margins[sm.number] != boundary.margin:
             net += f" ({100 * boundary.margins[sm.number]:g} cm net)"
         b, u, r, lim, col = (m.get(kind, {}) for kind in _KINDS)
-        path = os.path.join(testsets, f"sm{sm.number:02d}-collided.npz")
-        if col and col["margin_m"] <= load_dataset(path).config.margin:
-            u = col  # the same rate, on more collided postures (all collided at margin_m)
+        u = col or u  # the same rate, on more collided postures (recipe.judges: at its margin)
         near = b.get("by_bucket", {}).get("near")
         ref = paper_row(TABLE_VI, sm.number)
         means.append([b.get("accuracy", np.nan), b.get("TNR", np.nan),
