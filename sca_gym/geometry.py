@@ -26,6 +26,7 @@ fingers, at their y, and centred on the palm's width (the mesh below the thumb).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import fcl
@@ -117,12 +118,17 @@ def _envelope(mesh: trimesh.Trimesh, geometry: str) -> trimesh.Trimesh:
     return box
 
 
-def load_link_geometry(robot: ICub, geometry: str = "exact") -> dict[str, LinkGeometry]:
-    """One :class:`LinkGeometry` per collision link of ``robot``, keyed by link name, in
-    the ground-truth ``geometry`` (:data:`GEOMETRIES`)."""
+def load_link_geometry(robot: ICub, geometry: str = "exact",
+                       links: Iterable[str] | None = None) -> dict[str, LinkGeometry]:
+    """One :class:`LinkGeometry` per collision link of ``robot`` (or of ``links`` only:
+    the others' meshes are not read), keyed by link name, in the ground-truth
+    ``geometry`` (:data:`GEOMETRIES`)."""
     check_geometry(geometry)
+    wanted = None if links is None else set(links)
     parts: dict[str, list[trimesh.Trimesh]] = {}
     for geom in robot.collision_geometry:
+        if wanted is not None and geom.link not in wanted:
+            continue
         if geom.kind == "mesh":
             mesh = trimesh.load(geom.path, force="mesh")
             mesh.apply_scale(geom.scale)

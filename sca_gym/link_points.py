@@ -51,8 +51,20 @@ class LimbPoint:
     local: tuple[float, float, float]
 
 
+#: limb points per (robot hash, side, kind): fixed by the URDF and meshes, and each
+#: Boundary.load asks for them (a distal link's mesh read costs ~0.4 s)
+_LIMB_POINTS: dict[tuple[str, str, str], tuple[LimbPoint, ...]] = {}
+
+
 def limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
     """The 13 points of one limb (see the module docstring), in that order."""
+    key = (robot.model_hash, side, kind)
+    if key not in _LIMB_POINTS:
+        _LIMB_POINTS[key] = _limb_points(robot, side, kind)
+    return _LIMB_POINTS[key]
+
+
+def _limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
     from .geometry import load_link_geometry
 
     origins, mids, distal = LIMBS[kind]
@@ -64,7 +76,8 @@ def limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
         rel = np.linalg.solve(poses[2 * i], poses[2 * i + 1])[:3, 3]
         points.append(LimbPoint(f"{side}_{a}-{b}", f"{side}_{a}",
                                 tuple(float(v) for v in 0.5 * rel)))
-    v = load_link_geometry(robot)[f"{side}_{distal}"].vertices
+    link = f"{side}_{distal}"
+    v = load_link_geometry(robot, links=[link])[link].vertices
     lo, hi = v.min(axis=0), v.max(axis=0)
     for c in range(8):
         corner = [hi[axis] if c >> (2 - axis) & 1 else lo[axis] for axis in range(3)]

@@ -321,9 +321,11 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
 #include "_native_batch.h"
 #include "_native_certify.h"
 
-/* gamma_batch(q, params, ints, out): Gamma of float32 postures q (N, J), finite and
- * C-contiguous, into out (N, K) float32; the GIL is released, so that threads can split a
- * batch. */
+/* gamma_batch(q, params, ints, out): Gamma of postures q (N, J), finite and C-contiguous,
+ * into out (N, K), both of the params' dtype: float32 for any packing, float64 for one
+ * with a points stage (whose single-posture kernel serves either precision; float64
+ * networks on the joints alone stay with numpy's batches). The GIL is released, so that
+ * threads can split a batch. */
 static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     (void)self;
     if (nargs != 4) {
@@ -332,12 +334,14 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
     }
     const int type = packed_weights(args[1], args[2], 1);
     if (!type) return NULL;
+    const int points = has_points(args[2]);
     for (int i = 0; i < 4; i += 3)
-        if (type != NPY_FLOAT32 || !PyArray_Check(args[i]) ||
+        if ((type != NPY_FLOAT32 && !points) || !PyArray_Check(args[i]) ||
             !PyArray_IS_C_CONTIGUOUS((PyArrayObject *)args[i]) ||
-            PyArray_TYPE((PyArrayObject *)args[i]) != NPY_FLOAT32) {
-            PyErr_SetString(PyExc_TypeError, "gamma_batch takes contiguous float32 q, "
-                                             "params and out, and int64 ints");
+            PyArray_TYPE((PyArrayObject *)args[i]) != type) {
+            PyErr_SetString(PyExc_TypeError, "gamma_batch takes contiguous q and out of the "
+                                             "params' dtype (float32, or float64 with a "
+                                             "points stage), and int64 ints");
             return NULL;
         }
     PyArrayObject *q = (PyArrayObject *)args[0], *p = (PyArrayObject *)args[1],
@@ -354,19 +358,22 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
         return NULL;
     }
     int status = 1;
-    const int points = has_points(args[2]);
     Py_BEGIN_ALLOW_THREADS
-    if (points) {
+    const npy_intp n = PyArray_DIM(q, 0), J = iv[5], K = iv[0];
+    if (points && type == NPY_FLOAT64) {
+        const double *qv = PyArray_DATA(q);
+        double *ov = PyArray_DATA(out);
+        for (npy_intp i = 0; i < n && status == 1; i++)
+            status = sca_gym_gamma_f64(qv + i * J, PyArray_DATA(p), iv, ov + i * K, NULL, 0);
+    } else if (points) {
         /* networks on point distances: the single-posture kernel, posture by posture
          * (its points stage is per posture; still ~10x numpy's forward kinematics) */
         const float *qv = PyArray_DATA(q);
         float *ov = PyArray_DATA(out);
-        const npy_intp n = PyArray_DIM(q, 0), J = iv[5], K = iv[0];
         for (npy_intp i = 0; i < n && status == 1; i++)
             status = sca_gym_gamma_f32(qv + i * J, PyArray_DATA(p), iv, ov + i * K, NULL, 0);
     } else {
-        sca_gym_gamma_batch_f32(PyArray_DATA(q), PyArray_DIM(q, 0), PyArray_DATA(p), iv,
-                                PyArray_DATA(out));
+        sca_gym_gamma_batch_f32(PyArray_DATA(q), n, PyArray_DATA(p), iv, PyArray_DATA(out));
     }
     Py_END_ALLOW_THREADS
     if (status != 1) {
@@ -380,7 +387,8 @@ static PyMethodDef methods[] = {
     {"gamma", (PyCFunction)(void (*)(void))py_gamma, METH_FASTCALL,
      "gamma(q, params, ints, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)"},
     {"gamma_batch", (PyCFunction)(void (*)(void))py_gamma_batch, METH_FASTCALL,
-     "gamma_batch(q, params, ints, out): Gamma of float32 postures q (N, J) into out (N, K)"},
+     "gamma_batch(q, params, ints, out): Gamma of postures q (N, J) into out (N, K), of the "
+     "params' dtype (float64 with a points stage only)"},
     {"certify", (PyCFunction)(void (*)(void))py_certify, METH_FASTCALL,
      "certify(q1, q2, params, ints, rows, margin, min_length) -> (valid, evaluations): "
      "the segment q1-q2 certified free for the submodels rows (see _native_certify.h)"},

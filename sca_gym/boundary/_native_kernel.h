@@ -78,9 +78,22 @@ INLINE V TANH(V v) {
         for (int u = 0; u < NV; u++) ST(h + i0 + L * u, TANH(a[u] + e[u]));             \
     } while (0)
 
+/* NV accumulators alone (enough independent sums when NV >= 8): one broadcast a row */
+#define WIDE(NV) do {                                                                    \
+        V a[NV];                                                                         \
+        for (int u = 0; u < NV; u++) a[u] = LD(b + i0 + L * u);                          \
+        for (int j = 0; j < n_in; j++) {                                                 \
+            const V xa = BC(x[j]);                                                       \
+            const T *r = w + (long)j * ld + i0;                                          \
+            for (int u = 0; u < NV; u++) a[u] += xa * LD(r + L * u);                     \
+        }                                                                                \
+        for (int u = 0; u < NV; u++) ST(h + i0 + L * u, TANH(a[u]));                     \
+    } while (0)
+
 INLINE void LAYER(T *restrict h, const T *restrict b, const T *restrict x,
                   const T *restrict w, int n_in, int n_out, int ld) {
     int i0 = 0;
+    for (; i0 + 8 * L <= n_out; i0 += 8 * L) WIDE(8);
     for (; i0 + 4 * L <= n_out; i0 += 4 * L) TILE(4);
     switch ((n_out - i0) / L) {
     case 3: TILE(3); break;
@@ -90,6 +103,7 @@ INLINE void LAYER(T *restrict h, const T *restrict b, const T *restrict x,
     }
 }
 #undef TILE
+#undef WIDE
 
 /* out[j] = sum_i w[j, i] g[i] over i < n_in (the transposed product, on the forward
  * pass's rows, of stride ld, while they are in L1), L rows at a time, reduced into one
@@ -156,8 +170,10 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         LAYER(h1, b1 + k * n1, x, w1k, even, m1, n1);
         LAYER(h2, b2 + k * n2, h1, w2k, m1, m2, n2);
         LAYER(h3, b3 + k * n3, h2, w3k, m2, m3, n3);
+        V dot = BC(0); /* m3 is a multiple of 8: whole vectors, no serial chain */
+        for (int i = 0; i < m3; i += L) dot += LD(wok + i) * LD(h3 + i);
         T acc = bo[k];
-        for (int i = 0; i < m3; i++) acc += wok[i] * h3[i];
+        for (int l = 0; l < L; l++) acc += dot[l];
         gamma[k] = acc;
         if (!grad) continue;
         for (int i = 0; i < m3; i++) g3[i] = wok[i] * ((T)1.0 - h3[i] * h3[i]);
@@ -175,7 +191,10 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
         for (int o = 0; o < O; o++) /* a distance no weight reads has gradient 0 */
             if (outs[6 * o] == k)
                 for (int i = 0; i < outs[6 * o + 4]; i++) gz[outs[6 * o + 3] - J + i] = 0;
-        for (int t = 0; t < rows; t++) {
+        /* the used entries are sorted (compiled.pack): the joints, then the distances */
+        int t = 0;
+        for (; t < rows && used[k * W + t] < J; t++) outk[used[k * W + t]] = x[t];
+        for (; t < rows; t++) {
             const int64_t i = used[k * W + t];
             if (i < J) outk[i] = x[t];
             else gz[i - J] = x[t];

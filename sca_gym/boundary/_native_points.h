@@ -32,7 +32,8 @@ INLINE void SINCOS(const T *q, int J, T *restrict s, T *restrict c) {
         return;
     }
     for (int j = 0; j < J; j++) {
-        const T k = __builtin_roundf((float)(q[j] * (T)0.15915494309189535));
+        /* round to nearest by the 1.5 2^23 shift (roundf is a libm call) */
+        const T k = (q[j] * (T)0.15915494309189535 + (T)12582912.0) - (T)12582912.0;
         const T x = (q[j] - k * (T)6.28125) - k * (T)1.9353071795864769e-3, x2 = x * x;
         s[j] = x * ((T)1.0 + x2 * ((T)-1.0 / 6 + x2 * ((T)1.0 / 120 + x2 * ((T)-1.0 / 5040 +
                x2 * ((T)1.0 / 362880 + x2 * ((T)-1.0 / 39916800 + x2 * ((T)1.0 / 6227020800.0 +

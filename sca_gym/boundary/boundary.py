@@ -276,7 +276,7 @@ class Boundary:
                 d = d.cpu().numpy() if d is not None else None
             return g, d
         if not grad and self._numba is not None:
-            gamma = self._numba.batch_gamma(q)  # float32: the native batch kernel
+            gamma = self._numba.batch_gamma(q)  # the native batch kernel (see there)
             if gamma is not None:
                 return gamma, None
         return self._numpy.batch(q, grad)

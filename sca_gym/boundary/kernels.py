@@ -243,20 +243,24 @@ class NumbaKernel:
         # built (a numba dispatch costs more than the kernel's own arithmetic).
         self.entry = native_entry() if "single_native" in kernels() else None
         self._gamma_batch = None
-        if self.entry is not None and self.params.dtype == np.float32:
+        # float64 batches too where a points stage runs: the C loop over the postures
+        # is ~7x numpy's batched forward kinematics (joint-only float64 stays numpy's)
+        if self.entry is not None and (self.params.dtype == np.float32 or stage is not None):
             from . import _native
 
             self._gamma_batch = _native.gamma_batch
 
     def batch_gamma(self, q: np.ndarray) -> np.ndarray | None:
-        """Gamma (N, K) of finite float32 postures (N, J) from the native batch kernel,
-        blocks of :data:`NATIVE_CHUNK` over the cores (the kernel releases the GIL);
-        None where there is no native batch kernel (not built, or float64 weights)."""
+        """Gamma (N, K) of finite postures (N, J) from the native batch kernel, blocks of
+        :data:`NATIVE_CHUNK` over the cores (the kernel releases the GIL), in the weights'
+        dtype; None where there is no native batch kernel (not built, or float64 weights
+        on the joints alone)."""
         if self._gamma_batch is None:
             return None
-        q = np.ascontiguousarray(q, dtype=np.float32)
+        dtype = self.params.dtype
+        q = np.ascontiguousarray(q, dtype=dtype)
         n = len(q)
-        gamma = np.empty((n, self.fw.n_outputs), dtype=np.float32)
+        gamma = np.empty((n, self.fw.n_outputs), dtype=dtype)
         run, params, ints = self._gamma_batch, self.params, self.ints
 
         def block(s: int) -> None:
