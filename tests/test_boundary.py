@@ -24,7 +24,7 @@ def networks():
 
 @pytest.fixture(scope="module")
 def boundary(networks, robot):
-    return Boundary(networks, robot)
+    return Boundary(networks, robot, dtype=np.float64)
 
 
 def _features(robot, k, q):
@@ -72,7 +72,8 @@ def test_batches_over_several_blocks_match_one_posture_at_a_time(boundary, netwo
     q = robot.sample(n, 9)
     g, d = boundary.gamma_and_grad(q)
     assert np.array_equal(boundary.gamma(q), g)
-    gt, dt = Boundary(networks, robot, backend="torch").gamma_and_grad(q)  # its own blocks
+    torch_b = Boundary(networks, robot, backend="torch", dtype=np.float64)  # its own blocks
+    gt, dt = torch_b.gamma_and_grad(q)
     np.testing.assert_allclose(gt, g, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(dt, d, rtol=1e-12, atol=1e-11)
     for i in (0, BATCH_CHUNK - 1, BATCH_CHUNK, n - 1):
@@ -84,7 +85,7 @@ def test_batches_over_several_blocks_match_one_posture_at_a_time(boundary, netwo
 def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
     q = robot.sample(64, 4)
     ref_g, ref_d = boundary.gamma_and_grad(q)
-    numba = Boundary(networks, robot, backend="numba")
+    numba = Boundary(networks, robot, backend="numba", dtype=np.float64)
     for i in range(3):
         g, d = numba.gamma_and_grad(q[i])
         np.testing.assert_allclose(g, ref_g[i], rtol=1e-12, atol=1e-12)
@@ -112,7 +113,7 @@ def test_numba_and_torch_agree_with_numpy(networks, boundary, robot):
     import torch
 
     tq = torch.as_tensor(q)
-    g, _ = Boundary(networks, robot, backend="torch").gamma_and_grad(tq)
+    g, _ = Boundary(networks, robot, backend="torch", dtype=np.float64).gamma_and_grad(tq)
     assert isinstance(g, torch.Tensor)
 
 
@@ -187,8 +188,9 @@ def test_native_batch_kernel_matches_numpy(networks, robot):
                                atol=1e-4)  # not contiguous
     g, d = b32.gamma_and_grad(q[:40])  # gradients: numpy's batch
     np.testing.assert_array_equal(g, ref32.gamma_and_grad(q[:40])[0])
-    b64 = Boundary(networks, robot, backend="numba")
-    np.testing.assert_array_equal(b64.gamma(q[:40]), Boundary(networks, robot).gamma(q[:40]))
+    b64 = Boundary(networks, robot, backend="numba", dtype=np.float64)
+    np.testing.assert_array_equal(b64.gamma(q[:40]),
+                                  Boundary(networks, robot, dtype=np.float64).gamma(q[:40]))
     from sca_gym.boundary import _native
 
     params, ints = b32.packed
@@ -287,7 +289,7 @@ def test_without_the_native_kernel_the_numba_loops_serve(robot):
 def test_mirrored_submodels_use_the_partners_network(networks, robot):
     learned = {k: n for k, n in networks.items() if submodel(k).learned}
     assert sorted(learned) == [1, 2, 3, 4, 8, 9]
-    mirrored = Boundary(learned, robot)
+    mirrored = Boundary(learned, robot, dtype=np.float64)
     assert mirrored.sources == {1: 1, 2: 2, 3: 3, 4: 4, 5: 3, 6: 2, 7: 4, 8: 8, 9: 9, 10: 9}
     q = robot.sample(30, 5)
     g, d = mirrored.gamma_and_grad(q)
@@ -374,7 +376,7 @@ def test_networks_of_other_widths_fuse_with_zero_padding_exactly(robot):
                 [rng.normal(size=o) * 0.3 for o in widths[1:]])
     q = np.array([posture(p, robot) for p in ("home", "zero", "hands_crossed")])
     for backend in ("numpy", "native"):
-        boundary = Boundary(nets, robot, backend=backend)
+        boundary = Boundary(nets, robot, backend=backend, dtype=np.float64)
         assert boundary.weights.w2.shape[1:] == (48, 96)
         live = {tuple(w) for w in live_widths(boundary.weights)}
         assert live == {(96, 48, 24), (56, 32, 16)}

@@ -92,8 +92,8 @@ def test_gamma_is_the_points_network_on_its_features_and_at_the_mirror_posture(
 
 def test_gradient_is_central_finite_differences_and_the_native_kernel_agrees(
         networks, robot):
-    numpy_b = Boundary(networks, robot, backend="numpy")
-    native_b = Boundary(networks, robot)
+    numpy_b = Boundary(networks, robot, backend="numpy", dtype=np.float64)
+    native_b = Boundary(networks, robot, dtype=np.float64)
     if native_b.kernel != "native C":
         pytest.skip("the native kernel was not built (no C compiler at install)")
     q = robot.sample(3, 2)
@@ -114,7 +114,7 @@ def test_gradient_is_central_finite_differences_and_the_native_kernel_agrees(
 
 
 def test_lever_bounds_bound_every_distance_rate(networks, robot):
-    stage = Boundary(networks, robot, backend="numpy").stage
+    stage = Boundary(networks, robot, backend="numpy", dtype=np.float64).stage
     lever = stage.lever_bounds()
     assert lever.shape == (stage.size - 29, 29) and lever.max() < 1.5  # metres
     eps = 1e-6
@@ -131,7 +131,7 @@ def test_lever_bounds_bound_every_distance_rate(networks, robot):
 def test_rate_bounds_bound_every_distance_rate_and_acceleration(networks, robot):
     """Along any joint direction u: |d'| <= g and |d''| <= c + g^2 / d (the native
     certifier's linearisation of each distance along a segment)."""
-    stage = Boundary(networks, robot, backend="numpy").stage
+    stage = Boundary(networks, robot, backend="numpy", dtype=np.float64).stage
     rng = np.random.default_rng(6)
     h, worst = 1e-3, 0.0
     for trial in range(40):
@@ -155,7 +155,7 @@ def test_certificates_hold_along_the_segment(networks, robot):
     it, and a segment the native certifier passes keeps every Gamma above the margin."""
     from planners.motion import BoxLipschitz
 
-    b = Boundary(networks, robot, backend="numpy")
+    b = Boundary(networks, robot, backend="numpy", dtype=np.float64)
     bound = BoxLipschitz(b.weights, b.stage)
     rng = np.random.default_rng(5)
     for _ in range(5):
@@ -241,10 +241,10 @@ def test_batch_and_torch_paths(networks, robot):
     from sca_gym.boundary import points_torch
 
     q64 = robot.sample(70, 8)
-    g, grad = Boundary(networks, robot, backend="numpy").gamma_and_grad(q64)
+    g, grad = Boundary(networks, robot, backend="numpy", dtype=np.float64).gamma_and_grad(q64)
     block, points_torch.CPU_BLOCK = points_torch.CPU_BLOCK, 32
     try:
-        tb = Boundary(networks, robot, backend="torch")
+        tb = Boundary(networks, robot, backend="torch", dtype=np.float64)
     finally:
         points_torch.CPU_BLOCK = block
     tg, tgrad = tb.gamma_and_grad(q64)

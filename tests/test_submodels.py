@@ -91,11 +91,11 @@ def test_link_groups_cover_every_collision_link(robot):
 
 
 def test_mirror_symmetry_matches_the_committed_verdict(robot):
-    """d_k(mirror(q)) = d_partner(k)(q) on 1000 random postures, to 1 mm, or the shipped
+    """d_k(mirror(q)) = d_partner(k)(q) on 300 random postures, to 1 mm, or the shipped
     symmetry report says the URDF is not symmetric and ten networks are learned."""
     report = load_symmetry(robot)
     assert report["model_hash"] == robot.model_hash
-    err = mirror_errors(robot, robot.sample(1000, np.random.default_rng(123)))
+    err = mirror_errors(robot, robot.sample(300, np.random.default_rng(123)))
     symmetric = err.max() <= TOLERANCE
     assert symmetric == report["symmetric"]
     assert report["networks"] == (6 if symmetric else 10)

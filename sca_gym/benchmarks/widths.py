@@ -1,7 +1,7 @@
 """``sca-gym bench widths``: what wider networks cost on the fused native kernel.
 
-Gamma and its gradient of all ten submodels for one posture, native float32 (the
-default fast path of the IK, the filter and the planners), for networks of several
+Gamma and its gradient of all ten submodels for one posture, native float32 (what
+``Boundary.load()`` gives, and the IK, the filter and the planners), for networks of several
 hidden widths with random weights (speed does not depend on the values), side by side
 in one process, rounds interleaved; the ratio to the paper's 50-30-10 is the figure to
 quote. A width alone is the cost of giving it to every submodel; "on 1" and "on 1, 2,

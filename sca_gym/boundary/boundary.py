@@ -82,12 +82,14 @@ class Boundary:
             accepted as the old name of "native".
             :attr:`kernel` says which single-posture kernel serves.
         device: torch device for the torch backend ("cpu" or "cuda").
-        dtype: np.float64 (default) or np.float32.
+        dtype: np.float32 (default: the fast kernel, Gamma + gradient of the ten
+            submodels in ~9 us a posture; gradients within ~1e-6 of float64's) or
+            np.float64 (~1.5x slower; for finite-difference checks and the like).
         cards: model cards, kept for reference.
     """
 
     def __init__(self, networks: Mapping[int, Network], robot: ICub | None = None,
-                 backend: str = "native", device: str = "cpu", dtype=np.float64,
+                 backend: str = "native", device: str = "cpu", dtype=np.float32,
                  cards: Mapping[int, dict] | None = None) -> None:
         backend = _ALIASES.get(backend, backend)
         if backend not in BACKENDS:
