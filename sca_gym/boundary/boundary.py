@@ -75,8 +75,9 @@ class Boundary:
             and point distances (:attr:`stage` then computes those, in every kernel).
         robot: the robot whose joint order and limits define the inputs.
         backend: "native" (default: the compiled single-posture path, the C kernel
-            where the package built it, else numba loops; float32 batches of Gamma alone
-            in the native batch kernel, other batches in numpy; fastest in float32),
+            where the package built it, else numba loops; batches of Gamma alone in
+            the native kernels (float32, and float64 for networks on points), other
+            batches in numpy; fastest in float32),
             "numpy" (numpy throughout) or "torch" (batches on ``device``, the points
             stage too (:mod:`.points_torch`); single postures use numpy). "numba" is
             accepted as the old name of "native".
