@@ -19,6 +19,7 @@
 #define PBWD CAT(points_backward, SUF)
 #define SQRT CAT(sqrt, SUF)
 #define SINCOS CAT(sincos_all, SUF)
+#define PDIFF CAT(pair_differences, SUF)
 
 INLINE T SQRT(T v) { return sizeof(T) == 4 ? sqrtf((float)v) : sqrt((double)v); }
 
@@ -45,14 +46,31 @@ INLINE void SINCOS(const T *q, int J, T *restrict s, T *restrict c) {
     }
 }
 
+/* v_a - v_b of every pair of every output, in order (x, y, z into dx, dy, dz; D long),
+ * for per-point vectors v (P x 3: positions, velocities); returns D. */
+INLINE int PDIFF(const int64_t *restrict st, const T *restrict v, T *restrict dx,
+                 T *restrict dy, T *restrict dz) {
+    const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
+    const int64_t *chains = st + 5, *outs = st + 5 + 4 * C + 3 * F + P, *pairs = outs + 6 * O;
+    int n = 0;
+    for (int o = 0; o < O; o++) {
+        const int64_t *e = outs + 6 * o, *pr = pairs + 2 * e[5];
+        const T *va = v + 3 * chains[4 * e[1] + 2], *vb = v + 3 * chains[4 * e[2] + 2];
+        for (int i = 0; i < e[4]; i++, n++) {
+            const T *a = va + 3 * pr[2 * i], *b = vb + 3 * pr[2 * i + 1];
+            dx[n] = a[0] - b[0], dy[n] = a[1] - b[1], dz[n] = a[2] - b[2];
+        }
+    }
+    return n;
+}
+
 /* World poses fr (F x 12: rotation rows, translation), world joint axes wax (F x 3),
  * world points pts (P x 3), the distances into z[J ...] and their unit vectors (from
  * point b to point a) into ud (x, y, z blocks of D). */
 INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restrict sp,
                  T *restrict fr, T *restrict wax, T *restrict pts, T *restrict ud, T *z) {
-    const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
-    const int64_t *frames = st + 5 + 4 * C, *pframe = frames + 3 * F, *outs = pframe + P,
-                  *pairs = outs + 6 * O, *chains = st + 5;
+    const int C = (int)st[0], F = (int)st[2], P = (int)st[3];
+    const int64_t *frames = st + 5 + 4 * C, *pframe = frames + 3 * F;
     const T *org = sp, *loc = sp + 33 * F;
     T sq[J], cq[J];
     SINCOS(q, J, sq, cq);
@@ -88,15 +106,7 @@ INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restric
     /* the pairs' coordinates gathered first (structure of arrays), so that the
      * distances, their square roots and divisions run as vector loops */
     T ax[st[4] + 1], ay[st[4] + 1], az[st[4] + 1];
-    int n = 0;
-    for (int o = 0; o < O; o++) {
-        const int64_t *e = outs + 6 * o, *pr = pairs + 2 * e[5];
-        const T *pa = pts + 3 * chains[4 * e[1] + 2], *pb = pts + 3 * chains[4 * e[2] + 2];
-        for (int i = 0; i < e[4]; i++, n++) {
-            const T *a = pa + 3 * pr[2 * i], *b = pb + 3 * pr[2 * i + 1];
-            ax[n] = a[0] - b[0], ay[n] = a[1] - b[1], az[n] = a[2] - b[2];
-        }
-    }
+    const int n = PDIFF(st, pts, ax, ay, az);
     /* outputs lie in z in order (compiled.pack), so z[J + n] is distance n */
     T *restrict d = z + J, *restrict ux = ud, *restrict uy = ud + n, *restrict uz = ud + 2 * n;
     for (int i = 0; i < n; i++) {
@@ -156,9 +166,8 @@ INLINE void CAT(points_rates, SUF)(const int64_t *restrict st, const T *restrict
                                    const T *restrict wax, const T *restrict pts,
                                    const T *restrict ud, const T *restrict u, T *restrict dd,
                                    T *restrict vel) {
-    const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
-    const int64_t *chains = st + 5, *frames = st + 5 + 4 * C, *pframe = frames + 3 * F,
-                  *outs = pframe + P, *pairs = outs + 6 * O;
+    const int C = (int)st[0], F = (int)st[2];
+    const int64_t *chains = st + 5, *frames = st + 5 + 4 * C, *pframe = frames + 3 * F;
     const int64_t D = st[4];
     for (int c = 0; c < C; c++) {
         const int64_t *e = chains + 4 * c;
@@ -185,18 +194,13 @@ INLINE void CAT(points_rates, SUF)(const int64_t *restrict st, const T *restrict
             }
         }
     }
-    int n = 0;
-    for (int o = 0; o < O; o++) {
-        const int64_t *e = outs + 6 * o, *pr = pairs + 2 * e[5];
-        const T *va = vel + 3 * chains[4 * e[1] + 2], *vb = vel + 3 * chains[4 * e[2] + 2];
-        for (int i = 0; i < e[4]; i++, n++) {
-            const T *a = va + 3 * pr[2 * i], *b = vb + 3 * pr[2 * i + 1];
-            dd[n] = ud[n] * (a[0] - b[0]) + ud[D + n] * (a[1] - b[1]) + ud[2 * D + n] * (a[2] - b[2]);
-        }
-    }
+    T vx[D + 1], vy[D + 1], vz[D + 1];
+    const int n = PDIFF(st, vel, vx, vy, vz);
+    for (int i = 0; i < n; i++) dd[i] = ud[i] * vx[i] + ud[D + i] * vy[i] + ud[2 * D + i] * vz[i];
 }
 
 #undef PFWD
 #undef PBWD
 #undef SQRT
 #undef SINCOS
+#undef PDIFF
