@@ -235,6 +235,12 @@ def test_batch_and_torch_paths(networks, robot):
     b = Boundary(networks, robot, dtype=np.float32)
     single = np.array([b.gamma(x) for x in q[:5]])
     np.testing.assert_allclose(b.gamma(q)[:5], single, atol=1e-4)
+    # float64 batches run the native kernel posture by posture: numpy's batch, to 1e-12
+    native64 = Boundary(networks, robot, dtype=np.float64)
+    q64 = robot.sample(300, 9)
+    np.testing.assert_allclose(native64.gamma(q64), Boundary(
+        networks, robot, backend="numpy", dtype=np.float64).gamma(q64), atol=1e-12)
+    assert Boundary(networks, robot).dtype == np.float32  # the default: the fast kernel
     # the torch backend's points stage (blocks of postures, one of them partial) is the
     # numpy one: Gamma, and the chain rule with its exact zeros
     pytest.importorskip("torch")
