@@ -49,14 +49,28 @@ class PointsNetwork:
     def scaled_on(cls, network: Network | None, number: int, pairs: np.ndarray | None,
                   x: np.ndarray, robot: ICub) -> PointsNetwork:
         """With the scaling of the distances measured on features ``x`` (N, dim)."""
+        return cls.scaled_with_inputs(network, number, pairs, x, robot)[0]
+
+    @classmethod
+    def scaled_with_inputs(cls, network: Network | None, number: int,
+                           pairs: np.ndarray | None, x: np.ndarray, robot: ICub
+                           ) -> tuple[PointsNetwork, np.ndarray]:
+        """:meth:`scaled_on` and its :meth:`inputs` at ``x``, from one pass of the
+        distances (the forward kinematics of every record is training's costliest
+        step before the epochs)."""
         points = PointDistances.of_submodel(robot, number, pairs)
         empty = cls(network, number, points.pairs, np.zeros(len(points.pairs)),
                     np.ones(len(points.pairs)), robot)
-        d = empty.distances(x)
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        d = np.concatenate([empty.distances(x[s:s + CHUNK])
+                            for s in range(0, max(len(x), 1), CHUNK)])
         lo, hi = d.min(axis=0), d.max(axis=0)
         if (hi - lo < 1e-6).any():
             raise ValueError("a point distance is constant over the records; drop its pair")
-        return cls(network, number, points.pairs, lo, hi, robot)
+        out = np.empty((len(x), x.shape[1] + len(lo)), dtype=np.float32)
+        out[:, :x.shape[1]] = x
+        out[:, x.shape[1]:] = (d - lo) / (hi - lo)
+        return cls(network, number, points.pairs, lo, hi, robot), out
 
     @cached_property
     def points(self) -> PointDistances:

@@ -260,9 +260,8 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
 
             pairs = None if point_pairs is None else PointDistances.named(
                 robot, data.config.submodel, list(point_pairs)).pairs
-            wrap = PointsNetwork.scaled_on(None, data.config.submodel, pairs,
-                                           data.features, robot)
-            features = wrap.inputs(data.features)
+            wrap, features = PointsNetwork.scaled_with_inputs(
+                None, data.config.submodel, pairs, data.features, robot)
         network, info = train_network(features, collided, config, progress=progress)
         if wrap is not None:
             wrap.network = network
