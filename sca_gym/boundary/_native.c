@@ -360,22 +360,21 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
     int status = 1;
     Py_BEGIN_ALLOW_THREADS
     const npy_intp n = PyArray_DIM(q, 0), J = iv[5], K = iv[0];
+    /* networks on point distances: the single-posture kernel, posture by posture (its
+     * points stage is per posture; still ~10x numpy's forward kinematics) */
+#define EACH_POSTURE(T, kernel)                                                            \
+    for (npy_intp i = 0; i < n && status == 1; i++)                                        \
+        status = kernel((const T *)PyArray_DATA(q) + i * J, PyArray_DATA(p), iv,           \
+                        (T *)PyArray_DATA(out) + i * K, NULL, 0)
     if (points && type == NPY_FLOAT64) {
-        const double *qv = PyArray_DATA(q);
-        double *ov = PyArray_DATA(out);
-        for (npy_intp i = 0; i < n && status == 1; i++)
-            status = sca_gym_gamma_f64(qv + i * J, PyArray_DATA(p), iv, ov + i * K, NULL, 0);
+        EACH_POSTURE(double, sca_gym_gamma_f64);
     } else if (points) {
-        /* networks on point distances: the single-posture kernel, posture by posture
-         * (its points stage is per posture; still ~10x numpy's forward kinematics) */
-        const float *qv = PyArray_DATA(q);
-        float *ov = PyArray_DATA(out);
-        for (npy_intp i = 0; i < n && status == 1; i++)
-            status = sca_gym_gamma_f32(qv + i * J, PyArray_DATA(p), iv, ov + i * K, NULL, 0);
+        EACH_POSTURE(float, sca_gym_gamma_f32);
     } else {
         sca_gym_gamma_batch_f32(PyArray_DATA(q), n, PyArray_DATA(p), iv, PyArray_DATA(out));
     }
     Py_END_ALLOW_THREADS
+#undef EACH_POSTURE
     if (status != 1) {
         PyErr_SetString(PyExc_ValueError, status == 0 ? "q contains NaN or inf" : BAD_PACKING);
         return NULL;

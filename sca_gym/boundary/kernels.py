@@ -244,7 +244,8 @@ class NumbaKernel:
         self.entry = native_entry() if "single_native" in kernels() else None
         self._gamma_batch = None
         # float64 batches too where a points stage runs: the C loop over the postures
-        # is ~7x numpy's batched forward kinematics (joint-only float64 stays numpy's)
+        # is ~15x numpy's batched forward kinematics (100k postures of the shipped set:
+        # 0.58 s against 8.97 s; joint-only float64 stays numpy's)
         if self.entry is not None and (self.params.dtype == np.float32 or stage is not None):
             from . import _native
 

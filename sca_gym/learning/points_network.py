@@ -49,7 +49,7 @@ class PointsNetwork:
     def scaled_on(cls, network: Network | None, number: int, pairs: np.ndarray | None,
                   x: np.ndarray, robot: ICub) -> PointsNetwork:
         """With the scaling of the distances measured on features ``x`` (N, dim)."""
-        return cls.scaled_with_inputs(network, number, pairs, x, robot)[0]
+        return cls._scaled(network, number, pairs, x, robot)[0]
 
     @classmethod
     def scaled_with_inputs(cls, network: Network | None, number: int,
@@ -58,6 +58,13 @@ class PointsNetwork:
         """:meth:`scaled_on` and its :meth:`inputs` at ``x``, from one pass of the
         distances (the forward kinematics of every record is training's costliest
         step before the epochs)."""
+        net, x, d = cls._scaled(network, number, pairs, x, robot)
+        return net, net._inputs_of(x, d)
+
+    @classmethod
+    def _scaled(cls, network: Network | None, number: int, pairs: np.ndarray | None,
+                x: np.ndarray, robot: ICub) -> tuple[PointsNetwork, np.ndarray, np.ndarray]:
+        """The scaled network, x as float64 (N, dim) and its distances (N, D)."""
         points = PointDistances.of_submodel(robot, number, pairs)
         empty = cls(network, number, points.pairs, np.zeros(len(points.pairs)),
                     np.ones(len(points.pairs)), robot)
@@ -67,10 +74,7 @@ class PointsNetwork:
         lo, hi = d.min(axis=0), d.max(axis=0)
         if (hi - lo < 1e-6).any():
             raise ValueError("a point distance is constant over the records; drop its pair")
-        out = np.empty((len(x), x.shape[1] + len(lo)), dtype=np.float32)
-        out[:, :x.shape[1]] = x
-        out[:, x.shape[1]:] = (d - lo) / (hi - lo)
-        return cls(network, number, points.pairs, lo, hi, robot), out
+        return cls(network, number, points.pairs, lo, hi, robot), x, d
 
     @cached_property
     def points(self) -> PointDistances:
@@ -113,9 +117,14 @@ class PointsNetwork:
         out = np.empty((len(x), self.dim + self.n_distances), dtype=np.float32)
         for s in range(0, len(x), CHUNK):
             part = x[s:s + CHUNK]
-            out[s:s + CHUNK, :self.dim] = part
-            out[s:s + CHUNK, self.dim:] = (self.distances(part) - self.d_lo) / (
-                self.d_hi - self.d_lo)
+            out[s:s + CHUNK] = self._inputs_of(part, self.distances(part))
+        return out
+
+    def _inputs_of(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """``[x, scaled d]`` (N, dim + D), float32, for features x and their distances d."""
+        out = np.empty((len(x), x.shape[1] + self.n_distances), dtype=np.float32)
+        out[:, :x.shape[1]] = x
+        out[:, x.shape[1]:] = (d - self.d_lo) / (self.d_hi - self.d_lo)
         return out
 
     def gamma(self, x: np.ndarray) -> np.ndarray:
