@@ -42,11 +42,14 @@ def time_plans(folder: str | None) -> None:
     arms = JointSpaceProblem(robot, "arms")
     learned = LearnedValidity(arms, boundary)
     x = arms.reduce(posture("home", robot))
+    before = learned.certifier.gamma_evaluations
     start = time.perf_counter()
     for _ in range(2000):
         learned.segment_valid(x, x + 0.01)
-    print(f"one certified segment (one piece, seven submodels): "
-          f"{(time.perf_counter() - start) / 2000 * 1e6:.1f} us")
+    seconds = (time.perf_counter() - start) / 2000
+    pieces = (learned.certifier.gamma_evaluations - before) / 2000
+    print(f"one certified segment from home ({pieces:g} certificate evaluations, seven "
+          f"submodels): {seconds * 1e6:.1f} us")
     times: dict[str, list] = {}
     for query in load_queries()["queries"]:
         problem = JointSpaceProblem(robot, query["preset"])
