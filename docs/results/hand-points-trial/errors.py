@@ -7,7 +7,6 @@ the closest link pairs of the errors by the exact meshes (the sets' ``pair`` col
 the errors' distance quantiles, and the share of the set within 1, 2, 3, 5 mm of 1 cm.
 """
 import collections
-import json
 import sys
 
 import numpy as np
@@ -20,8 +19,8 @@ FOLDER = sys.argv[2] if len(sys.argv) > 2 else "models/icub_v2_5/nn-1cm"
 model = load_model(FOLDER, K)
 for kind in ("rejection", "collided", "balanced"):
     path = f"models/icub_v2_5/testsets/sm{K:02d}-{kind}.npz"
-    data, raw = load_dataset(path), np.load(path)
-    names = json.loads(str(raw["manifest"]))["pairs"]
+    data = load_dataset(path)
+    names = data.manifest["pairs"]
     gamma, collided = model.gamma(data.features), data.collided(0.01)
     ff, fc = collided & (gamma > 0), ~collided & (gamma <= 0)
     mm = data.distance * 1000
@@ -30,6 +29,6 @@ for kind in ("rejection", "collided", "balanced"):
           + " / ".join(f"{np.mean(np.abs(mm - 10) < w):.3f}" for w in (1, 2, 3, 5)))
     for tag, mask in (("false-free", ff), ("false-collided", fc)):
         if mask.any():
-            top = collections.Counter(raw["pair"][mask].tolist()).most_common(4)
+            top = collections.Counter(data.pair[mask].tolist()).most_common(4)
             print(f"  {tag}: distance 10/50/90 % {np.percentile(mm[mask], [10, 50, 90]).round(1)}"
                   f" mm; pairs {[('-'.join(names[p]), n) for p, n in top]}")

@@ -35,6 +35,7 @@ import torch
 from scipy.cluster.vq import kmeans2
 
 from sca_gym.dataset import load_dataset
+from sca_gym.dataset.sampler import submodel_postures
 from sca_gym.geometry import load_link_geometry
 from sca_gym.learning.metrics import confusion
 from sca_gym.learning.train import TrainConfig, train_network
@@ -96,11 +97,16 @@ def segment_distance(p0, p1, q0, q1):
     return np.linalg.norm(p0 + d1 * s[:, None] - q0 - d2 * t[:, None], axis=-1)
 
 
+SA, SB = (segments(*GROUP_LIMB[g]) for g in sm.link_groups)
+#: the segments' ends as points of their links, read from the meshes once
+ENDS = PointDistances(tuple(LimbPoint(f"{link}:{e}", link, tuple(map(float, p)))
+                            for link, p0, p1 in (*SA, *SB) for e, p in ((0, p0), (1, p1))),
+                      (), np.zeros((0, 2), dtype=np.int64))
+
+
 def capsule_distances(q: np.ndarray) -> np.ndarray:
-    sa, sb = (segments(*GROUP_LIMB[g]) for g in sm.link_groups)
-    ends = [LimbPoint(f"{link}:{e}", link, tuple(map(float, p)))
-            for link, p0, p1 in (*sa, *sb) for e, p in ((0, p0), (1, p1))]
-    pts = PointDistances(tuple(ends), (), np.zeros((0, 2), dtype=np.int64)).points(robot, q)
+    sa, sb = SA, SB
+    pts = ENDS.points(robot, q)
     cols = []
     for i in range(len(sa)):
         for j in range(len(sb)):
@@ -114,13 +120,10 @@ points = PointDistances(a, b, np.array([(i, j) for i in range(len(a)) for j in r
 if POINTS == "shipped":
     recipe = json.load(open("models/icub_v2_5/recipe.json"))
     points = PointDistances.named(robot, K, recipe["sets"]["nn-1cm"]["point_pairs_of"][str(K)])
-lo, hi = robot.lower[sm.features], robot.upper[sm.features]
 
 
 def postures(x: np.ndarray) -> np.ndarray:
-    q = np.zeros((len(x), robot.n_joints))
-    q[:, sm.features] = lo + x * (hi - lo)
-    return q
+    return submodel_postures(robot, sm, x)
 
 
 data = load_dataset(f"data/train-1m2/sm{K:02d}")

@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from sca_gym.dataset import load_dataset
+from sca_gym.dataset.sampler import submodel_postures
 from sca_gym.learning.metrics import confusion
 from sca_gym.learning.train import TrainConfig, train_network
 from sca_gym.link_points import PointDistances
@@ -42,13 +43,10 @@ if SELECTION != "all":
     rank_of = f"{N}/{os.environ.get('RANK', sys.argv[4].replace(',', '-'))}/all"
     ranking = report["runs"][rank_of]["ranking"]
     points = PointDistances(points.a, points.b, points.pairs[ranking[:int(SELECTION[3:])]])
-lo, hi = robot.lower[sm.features], robot.upper[sm.features]
 
 
 def postures(x: np.ndarray) -> np.ndarray:
-    q = np.zeros((len(x), robot.n_joints))
-    q[:, sm.features] = lo + x * (hi - lo)
-    return q
+    return submodel_postures(robot, sm, x)
 
 
 data = load_dataset(f"data/train/sm{K:02d}")
