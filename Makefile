@@ -11,7 +11,7 @@ $(PY):
 
 # torch is pinned and installed first so that the project's torch range is already
 # satisfied and pip never pulls a multi-GB CUDA build on a CPU machine.
-$(STAMP): $(PY) pyproject.toml setup.py sca_gym/boundary/_native.c sca_gym/boundary/_native_kernel.h sca_gym/boundary/_native_rows.h sca_gym/boundary/_native_batch.h sca_gym/boundary/_native_certify.h
+$(STAMP): $(PY) pyproject.toml setup.py sca_gym/boundary/_native.c sca_gym/boundary/_native_kernel.h sca_gym/boundary/_native_rows.h sca_gym/boundary/_native_batch.h sca_gym/boundary/_native_certify.h sca_gym/boundary/_native_points.h
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
 	$(PY) -m pip install --quiet -e ".[dev,cluster]"

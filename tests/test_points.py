@@ -16,6 +16,8 @@ from sca_gym.learning.points_network import PointsNetwork
 from sca_gym.link_points import PointDistances, limb_points
 
 POINTS = (1, 2, 3)  # the submodels given networks on points here
+#: how many segment (capsule-axis) pairs each of them reads besides its 24 point pairs
+SEGMENTS = {1: 9, 2: 4, 3: 0}
 
 
 def _network(inputs: int, rng: np.random.Generator) -> Network:
@@ -37,9 +39,12 @@ def networks(robot):
             continue
         every = PointDistances.of_submodel(robot, sm.number).pairs
         pairs = every[rng.choice(len(every), 24, replace=False)]
+        segments = np.array([(i, j) for i in range(3) for j in range(3)])
+        segments = segments[rng.choice(9, SEGMENTS[sm.number], replace=False)]
         x = rng.random((500, sm.dim))
-        out[sm.number] = PointsNetwork.scaled_on(_network(sm.dim + 24, rng), sm.number,
-                                                 pairs, x, robot)
+        out[sm.number] = PointsNetwork.scaled_on(
+            _network(sm.dim + 24 + len(segments), rng), sm.number, pairs, x, robot,
+            segments)
     return out
 
 
@@ -69,6 +74,48 @@ def test_limb_points_are_frame_origins_midpoints_and_hand_box_corners(robot):
         local = (world[i, 5:] - o[4]) @ poses[4, :3, :3]  # in the hand frame
         np.testing.assert_allclose(local.min(0), hand.min(0), atol=1e-9)
         np.testing.assert_allclose(local.max(0), hand.max(0), atol=1e-9)
+
+
+def test_segment_distance_is_the_least_distance_between_the_segments_points():
+    """d(a0-a1, b0-b1) = min over s, t in [0, 1] of |a(s) - b(t)|, attained at the s, t
+    it returns; a segment of length 0 is a point, parallel segments have a distance."""
+    from sca_gym.link_points import segment_distances
+
+    rng = np.random.default_rng(11)
+    a0, a1, b0, b1 = rng.normal(size=(4, 300, 3))
+    a1[::5] = a0[::5]  # points
+    b1[1::5] = b0[1::5]
+    b1[2::5] = b0[2::5] + 0.6 * (a1[2::5] - a0[2::5])  # parallel
+    d, s, t = segment_distances(a0, a1, b0, b1)
+    assert ((s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)).all()
+    np.testing.assert_allclose(
+        d, np.linalg.norm(a0 + s[:, None] * (a1 - a0) - b0 - t[:, None] * (b1 - b0), axis=1),
+        atol=1e-12)
+    grid = np.linspace(0, 1, 301)
+    pa = a0[:, None] + grid[None, :, None] * (a1 - a0)[:, None]
+    pb = b0[:, None] + grid[None, :, None] * (b1 - b0)[:, None]
+    dense = np.linalg.norm(pa[:, :, None] - pb[:, None], axis=-1).min(axis=(1, 2))
+    assert (d <= dense + 1e-12).all()
+    step = (np.linalg.norm(a1 - a0, axis=1) + np.linalg.norm(b1 - b0, axis=1)) / 300
+    assert (dense - d <= step).all()
+
+
+def test_limb_segments_are_the_capsule_axes_of_the_link_meshes(robot):
+    """Each segment runs along its mesh's longest extent, and every vertex projects
+    onto it (between its ends)."""
+    from sca_gym.geometry import load_link_geometry
+    from sca_gym.link_points import limb_segments
+
+    for side, kind in (("l", "arm"), ("r", "leg")):
+        for seg in limb_segments(robot, side, kind):
+            v = load_link_geometry(robot, links=[seg.frame])[seg.frame].vertices
+            p0, p1 = np.array(seg.p0), np.array(seg.p1)
+            axis = (p1 - p0) / np.linalg.norm(p1 - p0)
+            t = (v - p0) @ axis
+            assert t.min() > -1e-9 and t.max() < np.linalg.norm(p1 - p0) + 1e-9
+            extent = np.ptp(v @ np.linalg.svd(v - v.mean(0))[2].T, axis=0)
+            assert np.linalg.norm(p1 - p0) == pytest.approx(extent.max(), rel=1e-9)
+            assert np.linalg.norm(p0) <= np.linalg.norm(p1)  # p0 nearer the frame
 
 
 def test_gamma_is_the_points_network_on_its_features_and_at_the_mirror_posture(
@@ -205,12 +252,15 @@ def test_model_files_round_trip_and_boundary_load(networks, robot, tmp_path):
     shutil.copytree(models_folder(), folder)
     for k in POINTS:
         card = make_card(robot, k, 0.01, 0.05, "nn-points", networks[k])
-        assert len(card["architecture"]["point_pairs"]) == 24
+        names = card["architecture"]["point_pairs"]
+        assert len(names) == 24 + SEGMENTS[k]
+        assert sum(":axis|" in n for n in names) == SEGMENTS[k]
         BoundaryModel(networks[k], card).save(str(folder))
     model = load_model(str(folder), 2, robot)
     assert model.method == "nn-points"
     x = np.random.default_rng(0).random((50, submodel(2).dim))
     np.testing.assert_allclose(model.gamma(x), networks[2].gamma(x))
+    np.testing.assert_array_equal(model.network.segment_pairs, networks[2].segment_pairs)
     b = Boundary.load(str(folder), robot=robot)
     assert b.stage is not None and len(b.stage.outputs) == 5  # 1, 2, 3 and mirrored 5, 6
     q = robot.sample(2, 6)

@@ -80,9 +80,11 @@ static inline __attribute__((always_inline)) int stage_ok(const int64_t *st, int
                ((uint64_t)e[4] > (uint64_t)(D - seen));
         if (bad) return 0;
         const uint64_t na = (uint64_t)chains[4 * e[1] + 3], nb = (uint64_t)chains[4 * e[2] + 3];
-        for (int64_t i = 0; i < e[4]; i++)
-            bad |= ((uint64_t)pairs[2 * (seen + i)] >= na) |
-                   ((uint64_t)pairs[2 * (seen + i) + 1] >= nb);
+        for (int64_t i = 0; i < e[4]; i++) {
+            const int64_t *x = pairs + 4 * (seen + i);
+            bad |= ((uint64_t)x[0] >= na) | ((uint64_t)x[1] >= na) | ((uint64_t)x[2] >= nb) |
+                   ((uint64_t)x[3] >= nb);
+        }
         seen += e[4];
     }
     return !bad && seen == D;
@@ -91,7 +93,7 @@ static inline __attribute__((always_inline)) int stage_ok(const int64_t *st, int
 /* After the stage's tables (whose sizes stage_ok checked): each submodel's own hidden
  * widths (K x 3, compiled.live_widths), within the padded ones and multiples of 8. */
 static inline __attribute__((always_inline)) const int64_t *live_widths(const int64_t *st) {
-    return st + 5 + 4 * st[0] + 3 * st[2] + st[3] + 6 * st[1] + 2 * st[4];
+    return st + 5 + 4 * st[0] + 3 * st[2] + st[3] + 6 * st[1] + 4 * st[4];
 }
 
 static inline __attribute__((always_inline)) int live_ok(const int64_t *lw, int64_t K,
@@ -196,7 +198,7 @@ static int packing_matches(PyArrayObject *p, PyArrayObject *ints, int indices) {
                                           "of range");
         return 0;
     }
-    if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 2 * D + 3 * K ||
+    if (size != s0 + 5 + 4 * C + 3 * F + P + 6 * O + 4 * D + 3 * K ||
         PyArray_SIZE(p) != params + 33 * F + 3 * P + D * J) {
         PyErr_SetString(PyExc_TypeError,
                         "params and ints are not a packing of compiled.pack (sizes differ)");

@@ -147,7 +147,8 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z], kappa[MAX_Z];
     double g[O ? D : 1], curv[O ? D : 1], vel[O ? 3 * MAX_STAGE_POINTS : 1];
     double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
-        pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 3 * MAX_Z : 1];
+        pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 5 * MAX_Z : 1];
+    signed char segment[O ? D : 1]; /* a distance between segments */
     double length = 0.0;
     for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
     length = sqrt(length);
@@ -156,7 +157,9 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
      * on its points' accelerations. On a serial chain, with l_j >= |p - o_j| the lever
      * arms (non-increasing towards the point) and s = sum |u_j| over the chain's joints,
      * |d(w_j x (p - o_j))/ds| <= 2 s l_j, so |p''| <= 2 s sum_j |u_j| l_j = 2 s g_p; and
-     * d'' <= |p_a'' - p_b''| + |p_a' - p_b'|^2 / d <= curv + g^2 / d. */
+     * d'' <= |p_a'' - p_b''| + |p_a' - p_b'|^2 / d <= curv + g^2 / d. A distance
+     * between segments is a least distance, with no second derivative where its closest
+     * points jump: it is bounded by its rate alone (points.py, rate_bounds). */
     const int64_t *stc = st + 5, *stf = stc + 4 * st[0];
     const int64_t *sto = stf + 3 * st[2] + st[3];
     for (int o = 0; o < O; o++) {
@@ -174,6 +177,8 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             }
         }
         for (int64_t i = e[3] - J; i < e[3] - J + e[4]; i++) {
+            const int64_t *pr = sto + 6 * O + 4 * i;
+            segment[i] = pr[0] != pr[1] || pr[2] != pr[3];
             double ga = 0.0, gb = 0.0;
             g[i] = 0.0;
             for (int j = 0; j < J; j++) {
@@ -214,6 +219,10 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             points_rates_f64(st, fr, wax, pts, ud, u, u + J, vel);
             for (int i = 0; i < J + D; i++) c[i] = x[i];
             for (int i = 0; i < D; i++) {
+                if (segment[i]) { /* within d +- g half, at a rate within +-g */
+                    u[J + i] = 0.0, r[J + i] = g[i] * half, kappa[J + i] = g[i];
+                    continue;
+                }
                 const double dmin = x[J + i] - g[i] * half;
                 const double kap = dmin > 1e-9 ? curv[i] + g[i] * g[i] / dmin
                                                 : 1e30;

@@ -152,7 +152,7 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
     if (bad) return -1;
     /* the stage's work arrays at its own sizes (a few kB: they stay in L1) */
     const int nF = O ? (int)st[2] : 1, nP = O ? (int)st[3] : 1, nD = O ? (int)st[4] : 1;
-    T zs[O ? Z : 1], fr[12 * nF], wax[3 * nF], pts[3 * nP], ud[3 * nD], gz[nD], force[6 * nP];
+    T zs[O ? Z : 1], fr[12 * nF], wax[3 * nF], pts[3 * nP], ud[5 * nD], gz[nD], force[6 * nP];
     const T *z = q;
     if (O) {
         for (int t = 0; t < J; t++) zs[t] = q[t];

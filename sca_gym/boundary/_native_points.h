@@ -7,7 +7,8 @@
  *   ints:   C, O, F, P, D; chains C x 4 (frame start, frame count, point start, point
  *           count); frames F x 3 (parent frame or -1, q index or -1, sign +-1); points
  *           P (frame); outputs O x 6 (fused output k, chain a, chain b, z offset, pairs,
- *           first pair); pairs D x 2 (point of chain a, point of chain b, chain-local).
+ *           first pair); pairs D x 4 (a0, a1 of chain a, b0, b1 of chain b, chain-local: the
+ *           segments a0-a1 and b0-b1, a point pair as a0 = a1, b0 = b1).
  *   params: frames F x 33 (A, B, C row-major 3 x 3 with the link's rotation from its
  *           parent A + sin(theta) B + (1 - cos(theta)) C, the origin's translation, the
  *           axis in the parent frame); points P x 3 (metres, in their frame); the lever bounds
@@ -20,6 +21,8 @@
 #define SQRT CAT(sqrt, SUF)
 #define SINCOS CAT(sincos_all, SUF)
 #define PDIFF CAT(pair_differences, SUF)
+#define CLOSEST CAT(closest_points, SUF)
+#define CLAMP01 CAT(clamp01, SUF)
 
 INLINE T SQRT(T v) { return sizeof(T) == 4 ? sqrtf((float)v) : sqrt((double)v); }
 
@@ -46,27 +49,63 @@ INLINE void SINCOS(const T *q, int J, T *restrict s, T *restrict c) {
     }
 }
 
-/* v_a - v_b of every pair of every output, in order (x, y, z into dx, dy, dz; D long),
- * for per-point vectors v (P x 3: positions, velocities); returns D. */
+INLINE T CLAMP01(T v) { return v < (T)0 ? (T)0 : v > (T)1 ? (T)1 : v; }
+
+/* s, t of the closest points a0 + s (a1 - a0), b0 + t (b1 - b0) of two segments: the
+ * algorithm of link_points.segment_distances (Ericson 5.1.9), branch for branch. */
+INLINE void CLOSEST(const T *a0, const T *a1, const T *b0, const T *b1, T *so, T *to) {
+    T u[3], w[3], r[3];
+    for (int i = 0; i < 3; i++) u[i] = a1[i] - a0[i], w[i] = b1[i] - b0[i], r[i] = a0[i] - b0[i];
+    const T a = u[0] * u[0] + u[1] * u[1] + u[2] * u[2], e = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    const T b = u[0] * w[0] + u[1] * w[1] + u[2] * w[2], c = u[0] * r[0] + u[1] * r[1] + u[2] * r[2];
+    const T f = w[0] * r[0] + w[1] * r[1] + w[2] * r[2], tiny = (T)1e-12, den = a * e - b * b;
+    const T ae = a * e > tiny ? a * e : tiny;
+    T s = den > tiny * ae ? CLAMP01((b * f - c * e) / den) : (T)0;
+    const T s_end = a > tiny ? CLAMP01(-c / a) : (T)0; /* s nearest b0 */
+    if (!(e > tiny)) s = s_end; /* b a point */
+    if (!(a > tiny)) s = 0;     /* a a point */
+    T t = e > tiny ? (b * s + f) / e : (T)0;
+    if (t < (T)0) s = s_end; /* t clamped to an end of b: s nearest that end */
+    else if (t > (T)1) s = a > tiny ? CLAMP01((b - c) / a) : (T)0;
+    *so = s, *to = CLAMP01(t);
+}
+
+/* v_a(s) - v_b(t) of every distance of every output, in order (x, y, z into dx, dy, dz;
+ * D long), for per-point vectors v (P x 3: positions, velocities), with v_a(s) = v_a0 +
+ * s (v_a1 - v_a0) and v_b(t) likewise. solve: s and t of the closest points of the
+ * positions v into sv, tv; else read from there (the closest points' velocities, with
+ * the derivative of a least distance at fixed s, t). A point pair has s = t = 0 and no
+ * arithmetic besides. Returns D. */
 INLINE int PDIFF(const int64_t *restrict st, const T *restrict v, T *restrict dx,
-                 T *restrict dy, T *restrict dz) {
+                 T *restrict dy, T *restrict dz, T *restrict sv, T *restrict tv, int solve) {
     const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
     const int64_t *chains = st + 5, *outs = st + 5 + 4 * C + 3 * F + P, *pairs = outs + 6 * O;
     int n = 0;
     for (int o = 0; o < O; o++) {
-        const int64_t *e = outs + 6 * o, *pr = pairs + 2 * e[5];
+        const int64_t *e = outs + 6 * o, *pr = pairs + 4 * e[5];
         const T *va = v + 3 * chains[4 * e[1] + 2], *vb = v + 3 * chains[4 * e[2] + 2];
         for (int i = 0; i < e[4]; i++, n++) {
-            const T *a = va + 3 * pr[2 * i], *b = vb + 3 * pr[2 * i + 1];
-            dx[n] = a[0] - b[0], dy[n] = a[1] - b[1], dz[n] = a[2] - b[2];
+            const int64_t *x = pr + 4 * i;
+            const T *a = va + 3 * x[0], *b = vb + 3 * x[2];
+            if (x[0] == x[1] && x[2] == x[3]) {
+                if (solve) sv[n] = tv[n] = 0;
+                dx[n] = a[0] - b[0], dy[n] = a[1] - b[1], dz[n] = a[2] - b[2];
+                continue;
+            }
+            const T *a1 = va + 3 * x[1], *b1 = vb + 3 * x[3];
+            if (solve) CLOSEST(a, a1, b, b1, sv + n, tv + n);
+            const T s = sv[n], t = tv[n];
+            dx[n] = a[0] + s * (a1[0] - a[0]) - b[0] - t * (b1[0] - b[0]);
+            dy[n] = a[1] + s * (a1[1] - a[1]) - b[1] - t * (b1[1] - b[1]);
+            dz[n] = a[2] + s * (a1[2] - a[2]) - b[2] - t * (b1[2] - b[2]);
         }
     }
     return n;
 }
 
 /* World poses fr (F x 12: rotation rows, translation), world joint axes wax (F x 3),
- * world points pts (P x 3), the distances into z[J ...] and their unit vectors (from
- * point b to point a) into ud (x, y, z blocks of D). */
+ * world points pts (P x 3), the distances into z[J ...], their unit vectors (from b(t)
+ * to a(s)) and closest points into ud (x, y, z, s, t blocks of D). */
 INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restrict sp,
                  T *restrict fr, T *restrict wax, T *restrict pts, T *restrict ud, T *z) {
     const int C = (int)st[0], F = (int)st[2], P = (int)st[3];
@@ -106,7 +145,7 @@ INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restric
     /* the pairs' coordinates gathered first (structure of arrays), so that the
      * distances, their square roots and divisions run as vector loops */
     T ax[st[4] + 1], ay[st[4] + 1], az[st[4] + 1];
-    const int n = PDIFF(st, pts, ax, ay, az);
+    const int n = PDIFF(st, pts, ax, ay, az, ud + 3 * st[4], ud + 4 * st[4], 1);
     /* outputs lie in z in order (compiled.pack), so z[J + n] is distance n */
     T *restrict d = z + J, *restrict ux = ud, *restrict uy = ud + n, *restrict uz = ud + 2 * n;
     for (int i = 0; i < n; i++) {
@@ -117,23 +156,34 @@ INLINE void PFWD(const T *q, int J, const int64_t *restrict st, const T *restric
 }
 
 /* Adds dGamma_k/dq of output o's distances (their gradient g) into out (J,): forces
- * g u on the points, then w . (M - o x F) at each joint, distal links first. force:
- * 6 P scratch (the two chains' point forces). */
+ * g u on the closest points, split onto the segments' ends, then w . (M - o x F) at each
+ * joint, distal links first. force: 6 P scratch (the two chains' point forces). */
 INLINE void PBWD(const int64_t *restrict st, const T *restrict fr, const T *restrict wax,
                  const T *restrict pts, const T *restrict ud, int J, int o,
                  const T *restrict g, T *restrict out, T *restrict force) {
     const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
     const int64_t *chains = st + 5, *frames = st + 5 + 4 * C, *pframe = frames + 3 * F,
-                  *e = pframe + P + 6 * o, *pr = pframe + P + 6 * O + 2 * e[5];
+                  *e = pframe + P + 6 * o, *pr = pframe + P + 6 * O + 4 * e[5];
     const int64_t *ca = chains + 4 * e[1], *cb = chains + 4 * e[2];
     const int64_t D = st[4], first = e[3] - J;
-    const T *ux = ud + first, *uy = ud + D + first, *uz = ud + 2 * D + first;
+    const T *ux = ud + first, *uy = ud + D + first, *uz = ud + 2 * D + first,
+            *sv = ud + 3 * D + first, *tv = ud + 4 * D + first;
     T *fa = force, *fb = force + 3 * ca[3];
     for (int i = 0; i < 3 * (ca[3] + cb[3]); i++) force[i] = 0;
     for (int i = 0; i < e[4]; i++) {
         const T fx = g[i] * ux[i], fy = g[i] * uy[i], fz = g[i] * uz[i];
-        T *A = fa + 3 * pr[2 * i], *B = fb + 3 * pr[2 * i + 1];
-        A[0] += fx, A[1] += fy, A[2] += fz, B[0] -= fx, B[1] -= fy, B[2] -= fz;
+        const int64_t *x = pr + 4 * i;
+        T *A = fa + 3 * x[0], *B = fb + 3 * x[2];
+        if (x[0] == x[1] && x[2] == x[3]) {
+            A[0] += fx, A[1] += fy, A[2] += fz, B[0] -= fx, B[1] -= fy, B[2] -= fz;
+            continue;
+        }
+        T *A1 = fa + 3 * x[1], *B1 = fb + 3 * x[3];
+        const T s = sv[i], t = tv[i], s0 = (T)1 - s, t0 = (T)1 - t;
+        A[0] += s0 * fx, A[1] += s0 * fy, A[2] += s0 * fz;
+        A1[0] += s * fx, A1[1] += s * fy, A1[2] += s * fz;
+        B[0] -= t0 * fx, B[1] -= t0 * fy, B[2] -= t0 * fz;
+        B1[0] -= t * fx, B1[1] -= t * fy, B1[2] -= t * fz;
     }
     /* a chain is a path (each link's parent the one before) with its points sorted by
      * link (compiled.pack): F and M are running sums from the distal end */
@@ -195,7 +245,7 @@ INLINE void CAT(points_rates, SUF)(const int64_t *restrict st, const T *restrict
         }
     }
     T vx[D + 1], vy[D + 1], vz[D + 1];
-    const int n = PDIFF(st, vel, vx, vy, vz);
+    const int n = PDIFF(st, vel, vx, vy, vz, (T *)ud + 3 * D, (T *)ud + 4 * D, 0);
     for (int i = 0; i < n; i++) dd[i] = ud[i] * vx[i] + ud[D + i] * vy[i] + ud[2 * D + i] * vz[i];
 }
 
@@ -204,3 +254,5 @@ INLINE void CAT(points_rates, SUF)(const int64_t *restrict st, const T *restrict
 #undef SQRT
 #undef SINCOS
 #undef PDIFF
+#undef CLOSEST
+#undef CLAMP01

@@ -13,8 +13,16 @@ limb's points. A joint on a chain is either a feature of the network's submodel,
 as ``theta = sign * q[index]`` (sign -1 for the joints the mirror map flips, index the
 mirrored joint), or frozen at 0, as in the training postures.
 
-Gradient. With ``g = dGamma_k/dd`` and ``u`` the unit vector from point b to point a
-of a distance, a force ``f = g u`` acts on a and ``-f`` on b. A joint j with world axis
+A distance may also be between two segments (capsule axes), ``d = |a(s) - b(t)|`` at
+the closest points ``a(s) = a0 + s (a1 - a0)``, ``b(t) = b0 + t (b1 - b0)``. Every
+distance is kept as four chain points ``(a0, a1, b0, b1)``, a point pair as ``(a, a, b,
+b)``: its closest points are then the points themselves.
+
+Gradient. With ``g = dGamma_k/dd`` and ``u`` the unit vector from b(t) to a(s) of a
+distance, a force ``f = g u`` acts on a(s) and ``-f`` on b(t). At unique closest points
+the derivative of the least distance is that of ``|a(s) - b(t)|`` at fixed s and t
+(Danskin), so the force splits onto the segments' ends: ``(1 - s) f`` on a0, ``s f``
+on a1, ``-(1 - t) f`` on b0, ``-t f`` on b1. A joint j with world axis
 ``w_j`` through ``o_j`` turns every point beyond it, so
 
     dGamma_k/dtheta_j = w_j . sum_{p beyond j} (p - o_j) x f_p = w_j . (M - o_j x F),
@@ -31,7 +39,7 @@ import numpy as np
 
 from ..batch_kinematics import BatchForwardKinematics, joint_rotations, skew
 from ..joints import MIRROR_FLIPPED, mirror_name
-from ..link_points import PointDistances
+from ..link_points import PointDistances, segment_distances
 from ..robot import ICub
 
 
@@ -154,13 +162,22 @@ EMPTY_TABLES = (np.zeros(5, dtype=np.int64), np.zeros(0))
 @dataclass(frozen=True)
 class PointsOutput:
     """The distances of one fused output: chains ``a`` and ``b`` (indices into the
-    stage's chains), point ``pairs`` (D, 2) and where they start in z."""
+    stage's chains), ``ends`` (D + S, 4) their chain points ``(a0, a1, b0, b1)`` (point
+    pairs first, as ``(a, a, b, b)``, then segment pairs) and where they start in z."""
 
     output: int
     a: int
     b: int
-    pairs: np.ndarray
+    ends: np.ndarray
     offset: int
+
+    def __len__(self) -> int:
+        return len(self.ends)
+
+    @property
+    def segment(self) -> np.ndarray:
+        """(D + S,) bool: the distances between segments."""
+        return (self.ends[:, 0] != self.ends[:, 1]) | (self.ends[:, 2] != self.ends[:, 3])
 
 
 class PointsStage:
@@ -176,7 +193,7 @@ class PointsStage:
     @property
     def size(self) -> int:
         """Length of z."""
-        return self.n_joints + sum(len(o.pairs) for o in self.outputs)
+        return self.n_joints + sum(len(o) for o in self.outputs)
 
     def _chain(self, chain: Chain) -> int:
         key = chain.key()
@@ -187,30 +204,51 @@ class PointsStage:
 
     def add(self, output: int, distances: PointDistances, features: np.ndarray,
             mirrored: bool) -> slice:
-        """Add the distances of fused output ``output``; returns their columns in z."""
+        """Add the distances of fused output ``output``; returns their columns in z.
+        A limb's chain carries its points, then its segments' ends."""
         offset = self.size
-        a, b = (self._chain(Chain.of_points(self.robot, pts, features, mirrored))
-                for pts in (distances.a, distances.b))
-        self.outputs.append(PointsOutput(output, a, b, distances.pairs.copy(), offset))
-        return slice(offset, offset + len(distances.pairs))
+        ea, eb = distances.segment_ends()
+        a, b = (self._chain(Chain.of_points(self.robot, (*pts, *ends), features, mirrored))
+                for pts, ends in ((distances.a, ea), (distances.b, eb)))
+        pa, pb = distances.pairs.T
+        sa = len(distances.a) + 2 * distances.segment_pairs[:, 0]
+        sb = len(distances.b) + 2 * distances.segment_pairs[:, 1]
+        ends = np.concatenate([np.stack([pa, pa, pb, pb], axis=1),
+                               np.stack([sa, sa + 1, sb, sb + 1], axis=1)]).astype(np.int64)
+        self.outputs.append(PointsOutput(output, a, b, ends, offset))
+        return slice(offset, offset + len(ends))
 
     def lever_bounds(self) -> np.ndarray:
         """``L`` (D, J) with ``|dd_i/dq_j| <= L_ij`` everywhere: a joint turns a point
         at most as fast as the point is far from its axis, and that distance is at most
         the lengths of the links between (the fixed origins' translations) plus the
         point's offset in its link. So over a box of postures of half-widths r, d_i
-        lies within ``d_i(centre) +- (L r)_i`` (the planners' certificates)."""
+        lies within ``d_i(centre) +- (L r)_i`` (the planners' certificates).
+
+        A segment's closest point ``(1 - s) p0 + s p1`` moves no faster than the faster
+        of its ends, joint by joint, and a least distance over the segments' points no
+        faster than its fastest candidate: a segment's row takes the larger of its
+        ends' lever arms on each side."""
         out = np.zeros((self.size - self.n_joints, self.n_joints))
         for o in self.outputs:
-            for side, chain in ((0, self.chains[o.a]), (1, self.chains[o.b])):
-                for i, p in enumerate(o.pairs[:, side]):
-                    f = chain.point_link[p]
-                    reach = float(np.linalg.norm(chain.point_local[p]))
-                    while f >= 0:  # from the point's link back to the root
-                        if chain.index[f] >= 0:
-                            out[o.offset - self.n_joints + i, chain.index[f]] += reach
-                        reach += float(np.linalg.norm(chain.origin[f][:3, 3]))
-                        f = chain.parent[f]
+            rows = slice(o.offset - self.n_joints, o.offset - self.n_joints + len(o))
+            for side, chain in ((0, self.chains[o.a]), (2, self.chains[o.b])):
+                levers = np.array([self._levers(chain, p)
+                                   for p in range(len(chain.point_link))])
+                out[rows] += np.maximum(levers[o.ends[:, side]], levers[o.ends[:, side + 1]])
+        return out
+
+    def _levers(self, chain: Chain, p: int) -> np.ndarray:
+        """(J,) the lever arms of chain point p: per joint, a bound on its distance to
+        the joint's axis."""
+        out = np.zeros(self.n_joints)
+        f = chain.point_link[p]
+        reach = float(np.linalg.norm(chain.point_local[p]))
+        while f >= 0:  # from the point's link back to the root
+            if chain.index[f] >= 0:
+                out[chain.index[f]] += reach
+            reach += float(np.linalg.norm(chain.origin[f][:3, 3]))
+            f = chain.parent[f]
         return out
 
     def rate_bounds(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -222,15 +260,20 @@ class PointsStage:
         column of the point's Jacobian changes as ``|d(w_j x (p - o_j))/ds| <= 2 s l_j``
         (the axis turns with the joints before j, the point moves relative to o_j), so
         ``|p''| <= 2 s sum_j |u_j| l_j``. For ``d = |p_a - p_b|``,
-        ``d'' <= |p_a'' - p_b''| + |p_a' - p_b'|^2 / d``."""
+        ``d'' <= |p_a'' - p_b''| + |p_a' - p_b'|^2 / d``.
+
+        A segment distance is a least distance: ``g`` bounds its rate (it is Lipschitz),
+        but where its closest points jump it has no second derivative, so its ``c`` is
+        inf (the native certifier bounds it by ``g`` alone)."""
         lever = self.lever_bounds() * np.abs(u)
         g, c = lever.sum(axis=1), np.zeros(len(lever))
         for o in self.outputs:
-            rows = slice(o.offset - self.n_joints, o.offset - self.n_joints + len(o.pairs))
+            rows = slice(o.offset - self.n_joints, o.offset - self.n_joints + len(o))
             for chain in (self.chains[o.a], self.chains[o.b]):
                 on = np.zeros(self.n_joints, dtype=bool)
                 on[chain.index[chain.index >= 0]] = True
                 c[rows] += 2.0 * np.abs(u)[on].sum() * lever[rows][:, on].sum(axis=1)
+            c[rows] = np.where(o.segment, np.inf, c[rows])
         return g, c
 
     def tables(self) -> tuple[np.ndarray, np.ndarray]:
@@ -259,10 +302,11 @@ class PointsStage:
             n_frames += len(c.parent)
             n_points += len(c.point_link)
         for o in self.outputs:
-            outs.append((o.output, o.a, o.b, o.offset, len(o.pairs), n_pairs))
-            pairs.append(np.stack([renumber[o.a][o.pairs[:, 0]],
-                                   renumber[o.b][o.pairs[:, 1]]], axis=1).ravel())
-            n_pairs += len(o.pairs)
+            outs.append((o.output, o.a, o.b, o.offset, len(o), n_pairs))
+            ends = np.concatenate([renumber[o.a][o.ends[:, :2]], renumber[o.b][o.ends[:, 2:]]],
+                                  axis=1)
+            pairs.append(ends.ravel())
+            n_pairs += len(o)
         head = [len(self.chains), len(self.outputs), n_frames, n_points, n_pairs]
         ints = np.concatenate([np.asarray(head), np.ravel(chains), np.ravel(frames),
                                np.asarray(pframe), np.ravel(outs), *pairs]).astype(np.int64)
@@ -282,9 +326,14 @@ class PointsStage:
         out[:, :self.n_joints] = q
         _, points = evaluated or self.evaluate(q)
         for o in self.outputs:
-            pa, pb = points[o.a][:, o.pairs[:, 0]], points[o.b][:, o.pairs[:, 1]]
-            out[:, o.offset:o.offset + len(o.pairs)] = np.linalg.norm(pa - pb, axis=-1)
+            out[:, o.offset:o.offset + len(o)] = self._closest(o, points)[0]
         return out
+
+    def _closest(self, o: PointsOutput, points: list) -> tuple[np.ndarray, ...]:
+        """``(d, s, t)`` (N, D + S) of output o's distances, with the world points of
+        the chains (:meth:`evaluate`)."""
+        pa, pb = points[o.a][:, o.ends[:, :2]], points[o.b][:, o.ends[:, 2:]]
+        return segment_distances(pa[:, :, 0], pa[:, :, 1], pb[:, :, 0], pb[:, :, 1])
 
     def chain_rule(self, q: np.ndarray, grad_z: np.ndarray,
                    evaluated: tuple | None = None) -> np.ndarray:
@@ -295,13 +344,16 @@ class PointsStage:
             return out
         frames, points = evaluated or self.evaluate(q)
         for o in self.outputs:
-            pa, pb = points[o.a][:, o.pairs[:, 0]], points[o.b][:, o.pairs[:, 1]]
-            diff = pa - pb
-            u = diff / np.maximum(np.linalg.norm(diff, axis=-1, keepdims=True), 1e-12)
-            f = grad_z[:, o.output, o.offset:o.offset + len(o.pairs), None] * u  # (N, D, 3)
-            for chain, side, sign in ((o.a, 0, 1.0), (o.b, 1, -1.0)):
+            d, s, t = self._closest(o, points)
+            pa, pb = points[o.a][:, o.ends[:, :2]], points[o.b][:, o.ends[:, 2:]]
+            diff = (pa[:, :, 0] + s[..., None] * (pa[:, :, 1] - pa[:, :, 0])
+                    - pb[:, :, 0] - t[..., None] * (pb[:, :, 1] - pb[:, :, 0]))
+            u = diff / np.maximum(d, 1e-12)[..., None]
+            f = grad_z[:, o.output, o.offset:o.offset + len(o), None] * u  # (N, D, 3)
+            for chain, side, sign, w in ((o.a, 0, 1.0, s), (o.b, 2, -1.0, t)):
                 force = np.zeros((len(q), len(self.chains[chain].point_link), 3))
-                np.add.at(force, (slice(None), o.pairs[:, side]), sign * f)
+                np.add.at(force, (slice(None), o.ends[:, side]), sign * (1.0 - w[..., None]) * f)
+                np.add.at(force, (slice(None), o.ends[:, side + 1]), sign * w[..., None] * f)
                 self.chains[chain].torques(frames[chain], points[chain], force,
                                            out[:, o.output])
         return out

@@ -44,8 +44,30 @@ class TorchPointsKernel:
                 "axis": tensor(c.axis), "eye": tensor(np.eye(3)),
                 "link": torch.as_tensor(c.point_link, device=dev),
                 "local": tensor(c.point_local)})
-        self.outputs = [(o, torch.as_tensor(o.pairs[:, 0], device=dev),
-                         torch.as_tensor(o.pairs[:, 1], device=dev)) for o in stage.outputs]
+        self.outputs = [(o, torch.as_tensor(o.ends, device=dev)) for o in stage.outputs]
+
+    def _closest(self, pa, pb):
+        """``(diff, d, s, t)`` of the segments pa[:, :, 0]-pa[:, :, 1] and pb's (n, D, 2,
+        3): :func:`sca_gym.link_points.segment_distances` on tensors."""
+        torch = self.torch
+        a0, b0 = pa[:, :, 0], pb[:, :, 0]
+        u, v, r = pa[:, :, 1] - a0, pb[:, :, 1] - b0, a0 - b0
+        a, e = (u * u).sum(-1), (v * v).sum(-1)
+        b, c, f = (u * v).sum(-1), (u * r).sum(-1), (v * r).sum(-1)
+        tiny, den = 1e-12, a * e - b * b
+        zero = torch.zeros_like(a)
+        s = torch.where(den > tiny * (a * e).clamp_min(tiny),
+                        ((b * f - c * e) / torch.where(den > 0, den, 1.0)).clamp(0, 1), zero)
+        sa = (-c / torch.where(a > tiny, a, 1.0)).clamp(0, 1)
+        s = torch.where(e > tiny, s, sa)
+        s = torch.where(a > tiny, s, zero)
+        t = torch.where(e > tiny, (b * s + f) / torch.where(e > tiny, e, 1.0), zero)
+        s = torch.where(t < 0, torch.where(a > tiny, sa, zero), torch.where(
+            t > 1, torch.where(a > tiny, ((b - c) / torch.where(a > tiny, a, 1.0)).clamp(0, 1),
+                               zero), s))
+        t = t.clamp(0, 1)
+        diff = r + u * s[..., None] - v * t[..., None]
+        return diff, diff.norm(dim=-1), s, t
 
     def _poses(self, c: dict, q):
         """World rotations (n, F, 3, 3) and origins (n, F, 3) of chain ``c``."""
@@ -97,21 +119,23 @@ class TorchPointsKernel:
                 poses = [self._poses(c, qs) for c in self.chains]
                 pts = [torch.einsum("npij,pj->npi", r[:, c["link"]], c["local"])
                        + t[:, c["link"]] for c, (r, t) in zip(self.chains, poses, strict=True)]
-                diffs = [pts[o.a][:, ia] - pts[o.b][:, ib] for o, ia, ib in self.outputs]
-                dist = [d.norm(dim=-1) for d in diffs]
-                gamma, gz = self.inner.batch(torch.cat([qs, *dist], dim=1), grad)
+                closest = [self._closest(pts[o.a][:, ends[:, :2]], pts[o.b][:, ends[:, 2:]])
+                           for o, ends in self.outputs]
+                gamma, gz = self.inner.batch(torch.cat([qs, *(c[1] for c in closest)], dim=1),
+                                             grad)
                 gammas.append(gamma)
                 if not grad:
                     continue
                 out = gz[..., :stage.n_joints].clone()
-                for (o, ia, ib), d, r in zip(self.outputs, diffs, dist, strict=True):
-                    u = d / r.clamp_min(1e-12)[..., None]
-                    f = gz[:, o.output, o.offset:o.offset + len(o.pairs), None] * u
-                    for chain, index, sign in ((o.a, ia, 1.0), (o.b, ib, -1.0)):
+                for (o, ends), (diff, r, s_, t_) in zip(self.outputs, closest, strict=True):
+                    u = diff / r.clamp_min(1e-12)[..., None]
+                    f = gz[:, o.output, o.offset:o.offset + len(o), None] * u
+                    for chain, side, sign, w in ((o.a, 0, 1.0, s_), (o.b, 2, -1.0, t_)):
                         c = self.chains[chain]
                         force = torch.zeros((len(qs), len(c["local"]), 3), device=q.device,
                                             dtype=q.dtype)
-                        force.index_add_(1, index, sign * f)
+                        force.index_add_(1, ends[:, side], sign * (1.0 - w[..., None]) * f)
+                        force.index_add_(1, ends[:, side + 1], sign * w[..., None] * f)
                         self._torques(c, *poses[chain], pts[chain], force, out[:, o.output])
                 grads.append(out)
             return torch.cat(gammas), torch.cat(grads) if grad else None

@@ -242,7 +242,9 @@ def register(sub) -> None:
                    "on the joints and the distances between points of the two limbs "
                    "(submodels 1, 2, 3, 8); svm, sparse-svm: the kernel baselines")
     p.add_argument("--point-pairs", nargs="+", metavar="PAIR", help="nn-points: the "
-                   "distances by name, e.g. 'l_hand:0|r_upper_arm' (default: all 169)")
+                   "distances by name, point pairs like 'l_hand:0|r_upper_arm' first, then segment "
+                   "(capsule-axis) pairs like 'l_hand:axis|r_forearm:axis' (default: the 169 "
+                   "point pairs)")
     p.add_argument("--kernel-size", type=int, default=20000,
                    help="records the svm / sparse-svm is trained on")
     p.add_argument("--data", required=True, help="dataset folder or packed file")

@@ -1,7 +1,7 @@
 """The paper's network on joints and point distances (method ``nn-points``).
 
 The inputs are the submodel's normalised joint features ``x`` (dim,) and the distances
-``d`` (D,) between points of its two limbs at the posture of ``x``
+``d`` (D + S,) between points, then between segments, of its two limbs at the posture of ``x``
 (:mod:`sca_gym.link_points`), min-max scaled on the training records:
 
     Gamma(x) = N([x, (d(q(x)) - d_lo) / (d_hi - d_lo)]),   q(x) = lower + x (upper - lower)
@@ -13,7 +13,7 @@ Gamma (N,); the fused kernels compute ``d`` themselves (:mod:`sca_gym.boundary.p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -35,7 +35,8 @@ class PointsNetwork:
         network: the tanh network, ``dim + D`` inputs.
         number: the submodel (1, 2, 3 or 8: two limbs).
         pairs: (D, 2) point pairs (:class:`~sca_gym.link_points.PointDistances`).
-        d_lo, d_hi: (D,) metres, the scaling of the distances.
+        d_lo, d_hi: (D + S,) metres, the scaling of the distances.
+        segment_pairs: (S, 2) segment pairs, after the point pairs in the inputs.
     """
 
     network: Network
@@ -44,41 +45,46 @@ class PointsNetwork:
     d_lo: np.ndarray
     d_hi: np.ndarray
     robot: ICub | None = None
+    segment_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
 
     @classmethod
     def scaled_on(cls, network: Network | None, number: int, pairs: np.ndarray | None,
-                  x: np.ndarray, robot: ICub) -> PointsNetwork:
+                  x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None = None
+                  ) -> PointsNetwork:
         """With the scaling of the distances measured on features ``x`` (N, dim)."""
-        return cls._scaled(network, number, pairs, x, robot)[0]
+        return cls._scaled(network, number, pairs, x, robot, segment_pairs)[0]
 
     @classmethod
     def scaled_with_inputs(cls, network: Network | None, number: int,
-                           pairs: np.ndarray | None, x: np.ndarray, robot: ICub
+                           pairs: np.ndarray | None, x: np.ndarray, robot: ICub,
+                           segment_pairs: np.ndarray | None = None
                            ) -> tuple[PointsNetwork, np.ndarray]:
         """:meth:`scaled_on` and its :meth:`inputs` at ``x``, from one pass of the
         distances (the forward kinematics of every record is training's costliest
         step before the epochs)."""
-        net, x, d = cls._scaled(network, number, pairs, x, robot)
+        net, x, d = cls._scaled(network, number, pairs, x, robot, segment_pairs)
         return net, net._inputs_of(x, d)
 
     @classmethod
     def _scaled(cls, network: Network | None, number: int, pairs: np.ndarray | None,
-                x: np.ndarray, robot: ICub) -> tuple[PointsNetwork, np.ndarray, np.ndarray]:
-        """The scaled network, x as float64 (N, dim) and its distances (N, D)."""
-        points = PointDistances.of_submodel(robot, number, pairs)
-        empty = cls(network, number, points.pairs, np.zeros(len(points.pairs)),
-                    np.ones(len(points.pairs)), robot)
+                x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None
+                ) -> tuple[PointsNetwork, np.ndarray, np.ndarray]:
+        """The scaled network, x as float64 (N, dim) and its distances (N, D + S)."""
+        points = PointDistances.of_submodel(robot, number, pairs, segment_pairs)
+        empty = cls(network, number, points.pairs, np.zeros(len(points)),
+                    np.ones(len(points)), robot, points.segment_pairs)
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         d = np.concatenate([empty.distances(x[s:s + CHUNK])
                             for s in range(0, max(len(x), 1), CHUNK)])
         lo, hi = d.min(axis=0), d.max(axis=0)
         if (hi - lo < 1e-6).any():
             raise ValueError("a point distance is constant over the records; drop its pair")
-        return cls(network, number, points.pairs, lo, hi, robot), x, d
+        return cls(network, number, points.pairs, lo, hi, robot, points.segment_pairs), x, d
 
     @cached_property
     def points(self) -> PointDistances:
-        return PointDistances.of_submodel(self._robot, self.number, self.pairs)
+        return PointDistances.of_submodel(self._robot, self.number, self.pairs,
+                                          self.segment_pairs)
 
     @property
     def _robot(self) -> ICub:
@@ -92,7 +98,7 @@ class PointsNetwork:
 
     @property
     def n_distances(self) -> int:
-        return len(self.pairs)
+        return len(self.pairs) + len(self.segment_pairs)
 
     @property
     def n_parameters(self) -> int:
@@ -133,8 +139,10 @@ class PointsNetwork:
                                for s in range(0, max(len(x), 1), CHUNK)])
 
     def arrays(self) -> dict[str, np.ndarray]:
+        segments = ({"segment_pairs": self.segment_pairs.astype(np.int64)}
+                    if len(self.segment_pairs) else {})
         return {**self.network.arrays(), "point_pairs": self.pairs.astype(np.int64),
-                "distance_lo": self.d_lo, "distance_hi": self.d_hi}
+                **segments, "distance_lo": self.d_lo, "distance_hi": self.d_hi}
 
     @classmethod
     def from_arrays(cls, arrays: dict, number: int, robot: ICub | None = None
@@ -145,13 +153,15 @@ class PointsNetwork:
         network = Network.from_arrays({k: v for k, v in arrays.items()
                                        if k[0] in "Wb" and k[1:].isdigit()})
         pairs = np.asarray(arrays["point_pairs"], dtype=np.int64)
+        segments = np.asarray(arrays.get("segment_pairs", np.zeros((0, 2))), dtype=np.int64)
         lo, hi = (np.asarray(arrays[k], dtype=np.float64) for k in ("distance_lo",
                                                                      "distance_hi"))
-        d = len(pairs)
-        if pairs.shape != (d, 2) or lo.shape != (d,) or hi.shape != (d,) or (hi <= lo).any():
-            raise ValueError(f"point pairs {pairs.shape} and distance ranges {lo.shape}, "
-                             f"{hi.shape} do not match")
+        d = len(pairs) + len(segments)
+        if (pairs.shape != (len(pairs), 2) or segments.shape != (len(segments), 2) or
+                lo.shape != (d,) or hi.shape != (d,) or (hi <= lo).any()):
+            raise ValueError(f"point pairs {pairs.shape}, segment pairs {segments.shape} "
+                             f"and distance ranges {lo.shape}, {hi.shape} do not match")
         if network.dim != submodel(number).dim + d:
             raise ValueError(f"the network has {network.dim} inputs, expected "
                              f"{submodel(number).dim} joints + {d} distances")
-        return cls(network, number, pairs, lo, hi, robot)
+        return cls(network, number, pairs, lo, hi, robot, segments)

@@ -231,8 +231,9 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
         margin: collided threshold in metres (default: the dataset's).
         command: the command line recorded in the model card.
         submodel: when given, the dataset must be of this submodel.
-        point_pairs: for "nn-points", the distances by name
-            (:meth:`sca_gym.link_points.PointDistances.named`); default all 169.
+        point_pairs: for "nn-points", the distances by name, point pairs then segment
+            pairs (:meth:`sca_gym.link_points.PointDistances.named`); default all 169
+            point pairs.
     """
     from ..dataset import load_dataset
     from ..provenance import code_version
@@ -258,10 +259,11 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
             from ..link_points import PointDistances
             from .points_network import PointsNetwork
 
-            pairs = None if point_pairs is None else PointDistances.named(
-                robot, data.config.submodel, list(point_pairs)).pairs
+            named = None if point_pairs is None else PointDistances.named(
+                robot, data.config.submodel, list(point_pairs))
             wrap, features = PointsNetwork.scaled_with_inputs(
-                None, data.config.submodel, pairs, data.features, robot)
+                None, data.config.submodel, None if named is None else named.pairs,
+                data.features, robot, None if named is None else named.segment_pairs)
         network, info = train_network(features, collided, config, progress=progress)
         if wrap is not None:
             wrap.network = network
