@@ -51,36 +51,47 @@ INLINE void SINCOS(const T *q, int J, T *restrict s, T *restrict c) {
 
 INLINE T CLAMP01(T v) { return v < (T)0 ? (T)0 : v > (T)1 ? (T)1 : v; }
 
-/* s, t of the closest points a0 + s (a1 - a0), b0 + t (b1 - b0) of two segments: the
- * algorithm of link_points.segment_distances (Ericson 5.1.9), branch for branch. */
-INLINE void CLOSEST(const T *a0, const T *a1, const T *b0, const T *b1, T *so, T *to) {
-    T u[3], w[3], r[3];
-    for (int i = 0; i < 3; i++) u[i] = a1[i] - a0[i], w[i] = b1[i] - b0[i], r[i] = a0[i] - b0[i];
-    const T a = u[0] * u[0] + u[1] * u[1] + u[2] * u[2], e = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-    const T b = u[0] * w[0] + u[1] * w[1] + u[2] * w[2], c = u[0] * r[0] + u[1] * r[1] + u[2] * r[2];
-    const T f = w[0] * r[0] + w[1] * r[1] + w[2] * r[2], tiny = (T)1e-12, den = a * e - b * b;
-    const T ae = a * e > tiny ? a * e : tiny;
-    T s = den > tiny * ae ? CLAMP01((b * f - c * e) / den) : (T)0;
-    const T s_end = a > tiny ? CLAMP01(-c / a) : (T)0; /* s nearest b0 */
-    if (!(e > tiny)) s = s_end; /* b a point */
-    if (!(a > tiny)) s = 0;     /* a a point */
-    T t = e > tiny ? (b * s + f) / e : (T)0;
-    if (t < (T)0) s = s_end; /* t clamped to an end of b: s nearest that end */
-    else if (t > (T)1) s = a > tiny ? CLAMP01((b - c) / a) : (T)0;
-    *so = s, *to = CLAMP01(t);
+/* s, t of the closest points a0 + s u, b0 + t w of m segment pairs (r = a0 - b0; SoA,
+ * x y z blocks of stride ld), into so, to: the algorithm of
+ * link_points.segment_distances (Ericson 5.1.9) as selects, so that the loop runs in
+ * vector lanes. */
+INLINE void CLOSEST(int m, int ld, const T *restrict u, const T *restrict w,
+                    const T *restrict r, T *restrict so, T *restrict to) {
+    const T tiny = (T)1e-12;
+    for (int k = 0; k < m; k++) {
+        const T ux = u[k], uy = u[ld + k], uz = u[2 * ld + k], wx = w[k], wy = w[ld + k],
+                wz = w[2 * ld + k], rx = r[k], ry = r[ld + k], rz = r[2 * ld + k];
+        const T a = ux * ux + uy * uy + uz * uz, e = wx * wx + wy * wy + wz * wz;
+        const T b = ux * wx + uy * wy + uz * wz, c = ux * rx + uy * ry + uz * rz;
+        const T f = wx * rx + wy * ry + wz * rz, den = a * e - b * b;
+        const T ae = a * e > tiny ? a * e : tiny;
+        const int general = den > tiny * ae, a_ok = a > tiny, e_ok = e > tiny;
+        const T ia = (T)1 / (a_ok ? a : (T)1), ie = (T)1 / (e_ok ? e : (T)1);
+        T s = general ? CLAMP01((b * f - c * e) / (general ? den : (T)1)) : (T)0;
+        const T s_b0 = a_ok ? CLAMP01(-c * ia) : (T)0, s_b1 = a_ok ? CLAMP01((b - c) * ia) : (T)0;
+        s = e_ok ? s : s_b0; /* b a point */
+        s = a_ok ? s : (T)0; /* a a point */
+        const T t = e_ok ? (b * s + f) * ie : (T)0;
+        /* t clamped to an end of b: s nearest that end */
+        so[k] = t < (T)0 ? s_b0 : t > (T)1 ? s_b1 : s;
+        to[k] = CLAMP01(t);
+    }
 }
 
 /* v_a(s) - v_b(t) of every distance of every output, in order (x, y, z into dx, dy, dz;
  * D long), for per-point vectors v (P x 3: positions, velocities), with v_a(s) = v_a0 +
  * s (v_a1 - v_a0) and v_b(t) likewise. solve: s and t of the closest points of the
- * positions v into sv, tv; else read from there (the closest points' velocities, with
- * the derivative of a least distance at fixed s, t). A point pair has s = t = 0 and no
- * arithmetic besides. Returns D. */
+ * positions v into sv, tv (the segment pairs gathered for one vector pass of CLOSEST);
+ * else read from there (the closest points' velocities: the derivative of a least
+ * distance at fixed s, t). A point pair has s = t = 0 and no arithmetic besides.
+ * Returns D. */
 INLINE int PDIFF(const int64_t *restrict st, const T *restrict v, T *restrict dx,
                  T *restrict dy, T *restrict dz, T *restrict sv, T *restrict tv, int solve) {
-    const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3];
+    const int C = (int)st[0], O = (int)st[1], F = (int)st[2], P = (int)st[3], D = (int)st[4];
     const int64_t *chains = st + 5, *outs = st + 5 + 4 * C + 3 * F + P, *pairs = outs + 6 * O;
-    int n = 0;
+    const int ld = solve ? D : 0; /* u = a1 - a0, w = b1 - b0, r = a0 - b0 (SoA) */
+    T u[3 * ld + 1], w[3 * ld + 1], r[3 * ld + 1];
+    int at[ld + 1], m = 0, n = 0;
     for (int o = 0; o < O; o++) {
         const int64_t *e = outs + 6 * o, *pr = pairs + 4 * e[5];
         const T *va = v + 3 * chains[4 * e[1] + 2], *vb = v + 3 * chains[4 * e[2] + 2];
@@ -93,11 +104,28 @@ INLINE int PDIFF(const int64_t *restrict st, const T *restrict v, T *restrict dx
                 continue;
             }
             const T *a1 = va + 3 * x[1], *b1 = vb + 3 * x[3];
-            if (solve) CLOSEST(a, a1, b, b1, sv + n, tv + n);
+            if (solve) {
+                for (int c = 0; c < 3; c++)
+                    u[c * ld + m] = a1[c] - a[c], w[c * ld + m] = b1[c] - b[c],
+                    r[c * ld + m] = a[c] - b[c];
+                at[m++] = n;
+                continue;
+            }
             const T s = sv[n], t = tv[n];
             dx[n] = a[0] + s * (a1[0] - a[0]) - b[0] - t * (b1[0] - b[0]);
             dy[n] = a[1] + s * (a1[1] - a[1]) - b[1] - t * (b1[1] - b[1]);
             dz[n] = a[2] + s * (a1[2] - a[2]) - b[2] - t * (b1[2] - b[2]);
+        }
+    }
+    if (m) {
+        T s[m], t[m];
+        CLOSEST(m, ld, u, w, r, s, t);
+        for (int k = 0; k < m; k++) {
+            const int i = at[k];
+            sv[i] = s[k], tv[i] = t[k];
+            dx[i] = r[k] + s[k] * u[k] - t[k] * w[k];
+            dy[i] = r[ld + k] + s[k] * u[ld + k] - t[k] * w[ld + k];
+            dz[i] = r[2 * ld + k] + s[k] * u[2 * ld + k] - t[k] * w[2 * ld + k];
         }
     }
     return n;
