@@ -10,7 +10,8 @@
  * Along q(t) = q1 + t (q2 - q1) a piece [a, b] of length l is certified free when, for
  * every submodel k of rows, Gamma_k at its midpoint minus L_k l / 2 exceeds margin, where
  * L_k bounds |dGamma_k/ds| along the segment over the piece's bounding box (interval
- * propagation of the pre-activations, tanh' bounded over each interval). Pieces that are
+ * propagation of the pre-activations, tanh' bounded over each interval, and of each
+ * unit's rate along the segment as a signed interval). Pieces that are
  * not certified are bisected; a midpoint at or below the margin, or a piece shorter than
  * min_length that is still not certified, makes the segment invalid (never optimistic).
  * q1 is taken as checked, as OMPL's motion validators do. Double precision throughout,
@@ -52,7 +53,9 @@ static inline double cert_tanh(double v) {
  * the piece and departs from the tangent by at most r[i]; so the first layer's range is
  * |W1_q| r + |W1_d d'| h + |W1_d| r_d, its slope |W1_q u + W1_d d'| + |W1_d| kappa. The
  * correlated distances of one hand move together: far tighter than bounding each one
- * by its lever arms. */
+ * by its lever arms. Each unit's rate goes to the next layer as a signed interval
+ * [v - vn, v + vn] (tanh' within [d_lo, d_hi] times the pre-activation's rate), whose
+ * sums keep their cancellations: within the bound sum |W| |rate| it replaces. */
 static void certify_submodel(const double *p, const int64_t *iv, int k, const double *x,
                              const double *c, const double *r, const double *u,
                              const double *kappa, double h_half, double *gamma, double *bound) {
@@ -68,18 +71,20 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
                  *b3 = w3 + (long)K * n2 * n3, *wo = b3 + (long)K * n3, *bo = wo + (long)K * n3;
     w1 += (long)k * W * n1, b1 += (long)k * n1, w2 += (long)k * n1 * n2;
     b2 += (long)k * n2, w3 += (long)k * n2 * n3, b3 += (long)k * n3, wo += (long)k * n3;
+    /* v +- vn: the interval of each unit's rate along u over the piece (signed, so
+     * that the next layer's sums keep their cancellations) */
     double h[MAX_WIDTH], zc[MAX_WIDTH], zr[MAX_WIDTH], v[MAX_WIDTH], hc[MAX_WIDTH],
-        hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH];
-    /* layer 1: the point, the box and the direction at once */
+        hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH], v2[MAX_WIDTH];
+    /* layer 1: the point (the box's centre: the piece's midpoint, x = c), the box and
+     * the direction at once; v the joints' part of the rate, zl the distances' */
     double zl[MAX_WIDTH];
-    for (int o = 0; o < m1; o++)
-        h[o] = zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0, zl[o] = 0.0;
+    (void)x;
+    for (int o = 0; o < m1; o++) zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0, zl[o] = 0.0;
     for (int t = 0; t < rows; t++) { /* past rows: padding, zero weights */
-        const double xt = x[used[t]], ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
+        const double ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
         const double *row = w1 + (long)t * n1;
         if (used[t] < J)
             for (int o = 0; o < m1; o++) {
-                h[o] += row[o] * xt;
                 zc[o] += row[o] * ct;
                 zr[o] += fabs(row[o]) * rt;
                 v[o] += row[o] * ut;
@@ -87,16 +92,14 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
         else {
             const double kt = kappa[used[t]];
             for (int o = 0; o < m1; o++) {
-                h[o] += row[o] * xt;
                 zc[o] += row[o] * ct;
                 zr[o] += fabs(row[o]) * rt;
                 zl[o] += row[o] * ut;
-                v[o] += row[o] * ut;
                 vn[o] += fabs(row[o]) * kt;
             }
         }
     }
-    for (int o = 0; o < m1; o++) zr[o] += fabs(zl[o]) * h_half, v[o] = fabs(v[o]) + vn[o];
+    for (int o = 0; o < m1; o++) zr[o] += fabs(zl[o]) * h_half, v[o] += zl[o], h[o] = zc[o];
     const int widths[3] = {m1, m2, m3}, strides[3] = {n1, n2, n3};
     const double *ws[2] = {w2, w3}, *bs[2] = {b2, b3};
     for (int layer = 0; layer < 3; layer++) {
@@ -108,25 +111,34 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
              * lo when the interval is above 0, hi below, 0 when it holds 0 */
             const double s = lo > 0.0 ? lo : hi < 0.0 ? hi : 0.0;
             hc[o] = 0.5 * (hi + lo), hr[o] = 0.5 * (hi - lo);
-            v[o] = (1.0 - s * s) * fabs(v[o]);
+            /* the unit's rate tanh'(z) z' with tanh'(z) in [d_lo, d_hi] (its least at
+             * the interval's end farthest from 0) and z' in [v - vn, v + vn] */
+            const double d_hi = 1.0 - s * s, d_lo = 1.0 - fmax(lo * lo, hi * hi);
+            const double a = v[o] - vn[o], b = v[o] + vn[o];
+            const double r_lo = a >= 0.0 ? d_lo * a : d_hi * a,
+                         r_hi = b >= 0.0 ? d_hi * b : d_lo * b;
+            v[o] = 0.5 * (r_hi + r_lo), vn[o] = 0.5 * (r_hi - r_lo);
         }
         if (layer == 2) break;
         const int m = widths[layer + 1], ld = strides[layer + 1];
         const double *w = ws[layer], *b = bs[layer];
-        for (int o = 0; o < m; o++) h2[o] = zc[o] = b[o], zr[o] = 0.0, vn[o] = 0.0;
+        double rn[MAX_WIDTH];
+        for (int o = 0; o < m; o++) h2[o] = zc[o] = b[o], zr[o] = 0.0, v2[o] = 0.0, rn[o] = 0.0;
         for (int i = 0; i < n; i++) {
             const double *row = w + (long)i * ld;
             for (int o = 0; o < m; o++) {
                 h2[o] += row[o] * h[i];
                 zc[o] += row[o] * hc[i];
                 zr[o] += fabs(row[o]) * hr[i];
-                vn[o] += fabs(row[o]) * v[i];
+                v2[o] += row[o] * v[i];
+                rn[o] += fabs(row[o]) * vn[i];
             }
         }
-        for (int o = 0; o < m; o++) h[o] = h2[o], v[o] = vn[o];
+        for (int o = 0; o < m; o++) h[o] = h2[o], v[o] = v2[o], vn[o] = rn[o];
     }
-    double g = bo[k], L = 0.0;
-    for (int i = 0; i < m3; i++) g += wo[i] * h[i], L += fabs(wo[i]) * v[i];
+    double g = bo[k], rate = 0.0, L = 0.0;
+    for (int i = 0; i < m3; i++) g += wo[i] * h[i], rate += wo[i] * v[i], L += fabs(wo[i]) * vn[i];
+    L += fabs(rate);
     *gamma = g;
     *bound = L;
 }
@@ -209,9 +221,9 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
         const uint64_t mask = stack_mask[top];
         for (int j = 0; j < J; j++) {
             const double qa = q1[j] + a * delta[j], qb = q1[j] + b * delta[j];
-            x[j] = q1[j] + m * delta[j];
-            c[j] = 0.5 * (qa + qb);
-            r[j] = 0.5 * fabs(qb - qa);
+            /* the box's centre is the midpoint: Gamma is evaluated there */
+            x[j] = c[j] = q1[j] + m * delta[j];
+            r[j] = 0.5 * fabs(qb - qa) + 4e-16 * (fabs(qa) + fabs(qb));
         }
         const double half = 0.5 * (b - a) * length; /* the piece's half-length */
         if (mask & reads) { /* x and c are the same posture, the piece's midpoint */
@@ -219,13 +231,16 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             points_rates_f64(st, fr, wax, pts, ud, u, u + J, vel);
             for (int i = 0; i < J + D; i++) c[i] = x[i];
             for (int i = 0; i < D; i++) {
-                if (segment[i]) { /* within d +- g half, at a rate within +-g */
+                /* the tangent, within r of the distance and kappa of its rate; or, where
+                 * that is wider (the piece reaches d = 0, or the curvature bound
+                 * outgrows the rate's), the distance within d +- g half at a rate
+                 * within +-g (a distance between segments always: points.py) */
+                const double dmin = x[J + i] - g[i] * half;
+                const double kap = dmin > 1e-9 ? curv[i] + g[i] * g[i] / dmin : 1e30;
+                if (segment[i] || kap * half >= g[i]) {
                     u[J + i] = 0.0, r[J + i] = g[i] * half, kappa[J + i] = g[i];
                     continue;
                 }
-                const double dmin = x[J + i] - g[i] * half;
-                const double kap = dmin > 1e-9 ? curv[i] + g[i] * g[i] / dmin
-                                                : 1e30;
                 r[J + i] = 0.5 * kap * half * half, kappa[J + i] = kap * half;
             }
         }

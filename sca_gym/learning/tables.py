@@ -54,7 +54,10 @@ def models_table(boundary) -> str:
             widths = card["architecture"].get("widths", [])
             net, params = "-".join(map(str, widths[1:-1])), str(card["n_parameters"])
             if card.get("method") == "nn-points":
-                net += f" + {len(card['architecture']['point_pairs'])} distances"
+                names = card["architecture"]["point_pairs"]
+                axes = sum(":axis|" in n for n in names)
+                net += f" + {len(names) - axes} distances" + (f" + {axes} capsule axes"
+                                                              if axes else "")
         else:  # mirrored through the partner's network
             net, params = f"mirror of {sm.mirror_of}", "-"
         if boundary.margins[sm.number] != boundary.margin:

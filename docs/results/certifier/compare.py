@@ -39,13 +39,16 @@ def _module(path: str):
 
 def main() -> None:
     ou.setLogLevel(ou.LOG_WARN)
+    from sca_gym.boundary import native
+
+    # this checkout's first: loaded after the old module, the package's import of
+    # _native returned the old module's functions (both compared the old certifier)
+    new = native.certifier()
     old = _module(sys.argv[1]).certify
+    assert old is not new
     runs = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     robot = ICub()
     boundary = Boundary.load(robot=robot)
-    from sca_gym.boundary import native
-
-    new = native.certifier()
     calls: dict[str, list] = {}
     for query in load_queries()["queries"]:
         problem = JointSpaceProblem(robot, query["preset"])
