@@ -161,6 +161,7 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
         pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 5 * MAX_Z : 1];
     signed char segment[O ? D : 1]; /* a distance between segments */
+    int ends[O ? 4 * D : 1];        /* its four chain points, as stage point indices */
     double length = 0.0;
     for (int j = 0; j < J; j++) delta[j] = q2[j] - q1[j], length += delta[j] * delta[j];
     length = sqrt(length);
@@ -191,6 +192,7 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
         for (int64_t i = e[3] - J; i < e[3] - J + e[4]; i++) {
             const int64_t *pr = sto + 6 * O + 4 * i;
             segment[i] = pr[0] != pr[1] || pr[2] != pr[3];
+            for (int k = 0; k < 4; k++) ends[4 * i + k] = (int)(stc[4 * e[1 + k / 2] + 2] + pr[k]);
             double ga = 0.0, gb = 0.0;
             g[i] = 0.0;
             for (int j = 0; j < J; j++) {
@@ -233,12 +235,25 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
             for (int i = 0; i < D; i++) {
                 /* the tangent, within r of the distance and kappa of its rate; or, where
                  * that is wider (the piece reaches d = 0, or the curvature bound
-                 * outgrows the rate's), the distance within d +- g half at a rate
-                 * within +-g (a distance between segments always: points.py) */
+                 * outgrows the rate's), by its rate alone (a distance between segments
+                 * always: points.py). |d'| is at most the closest points' relative
+                 * speed, at most the largest of its ends' at the piece's midpoint (the
+                 * relative velocity is bilinear in s, t) plus curv per unit length
+                 * (their accelerations), and at most g everywhere. */
                 const double dmin = x[J + i] - g[i] * half;
                 const double kap = dmin > 1e-9 ? curv[i] + g[i] * g[i] / dmin : 1e30;
                 if (segment[i] || kap * half >= g[i]) {
-                    u[J + i] = 0.0, r[J + i] = g[i] * half, kappa[J + i] = g[i];
+                    double speed = 0.0;
+                    for (int ka = 0; ka < 2; ka++)
+                        for (int kb = 2; kb < 4; kb++) {
+                            const double *va = vel + 3 * ends[4 * i + ka],
+                                         *vb = vel + 3 * ends[4 * i + kb];
+                            const double dx = va[0] - vb[0], dy = va[1] - vb[1], dz = va[2] - vb[2];
+                            speed = fmax(speed, sqrt(dx * dx + dy * dy + dz * dz));
+                        }
+                    const double rate = fmin(g[i], speed + curv[i] * half),
+                                 mean = fmin(g[i], speed + 0.5 * curv[i] * half);
+                    u[J + i] = 0.0, r[J + i] = mean * half, kappa[J + i] = rate;
                     continue;
                 }
                 r[J + i] = 0.5 * kap * half * half, kappa[J + i] = kap * half;
