@@ -166,7 +166,7 @@ class PointDistances:
     Attributes:
         a, b: the points of the two limbs (13 each).
         pairs: (D, 2) indices into ``a`` and ``b``.
-        sa, sb: the segments of the two limbs (3 each; empty when no pair uses them).
+        sa, sb: the segments of the two limbs (3 each).
         segment_pairs: (S, 2) indices into ``sa`` and ``sb``.
     """
 
@@ -181,7 +181,9 @@ class PointDistances:
     def of_submodel(cls, robot: ICub, number: int, pairs: np.ndarray | None = None,
                     segment_pairs: np.ndarray | None = None) -> PointDistances:
         """For a limb-versus-limb submodel; ``pairs`` default to all 13 x 13 points,
-        ``segment_pairs`` to none (segments are read from the meshes only when asked)."""
+        ``segment_pairs`` to none. The limbs' segments are there either way: the fused
+        kernels' limb chains carry their ends, so that the chain of a limb is one,
+        shared by every network that reads it, whichever pairs each reads."""
         sm = submodel(number)
         if any(g not in GROUP_LIMB for g in sm.link_groups):
             raise ValueError(f"submodel {number} checks {sm.link_groups}: points are "
@@ -193,9 +195,7 @@ class PointDistances:
         segment_pairs = _indices(np.zeros((0, 2)) if segment_pairs is None else
                                  segment_pairs, len(SEGMENT_LINKS["arm"]),
                                  len(SEGMENT_LINKS["arm"]), "segment")
-        sa = sb = ()
-        if len(segment_pairs):
-            sa, sb = (limb_segments(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
+        sa, sb = (limb_segments(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
         return cls(a, b, pairs, sa, sb, segment_pairs)
 
     @classmethod
@@ -217,8 +217,7 @@ class PointDistances:
         if names[:len(points)] != [m for m in names if m in index]:
             raise ValueError("name the point pairs first, then the segment pairs")
         chosen = segments.segment_pairs[[seg_index[m] for m in names if m in seg_index]]
-        return cls(every.a, every.b, every.pairs[points],
-                   segments.sa if len(chosen) else (), segments.sb if len(chosen) else (),
+        return cls(every.a, every.b, every.pairs[points], every.sa, every.sb,
                    chosen.reshape(-1, 2))
 
     @property
