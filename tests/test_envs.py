@@ -99,7 +99,10 @@ def test_filter_keeps_the_robot_out_of_the_collision_it_is_driven_into(boundary)
         assert info["filter"]["status"] == "ok"
     assert plain_cost > 10 and safe_cost == 0
     assert info["filter"]["modified"] and info["filter"]["change"] > 0
-    assert boundary.min_gamma(safe.unwrapped.posture()) > margin - 0.5
+    # the submodels the filter governs (submodel 8, leg vs leg, no active joint moves:
+    # its Gamma stays what it is at home, below a margin of 8)
+    gamma = boundary.gamma(safe.unwrapped.posture())
+    assert gamma[safe.controlled].min() > margin - 0.5
 
 
 def test_filter_stops_the_robot_when_its_qp_is_infeasible(boundary):
