@@ -113,7 +113,7 @@ def test_limb_segments_are_the_capsule_axes_of_the_link_meshes(robot):
             axis = (p1 - p0) / np.linalg.norm(p1 - p0)
             t = (v - p0) @ axis
             assert t.min() > -1e-9 and t.max() < np.linalg.norm(p1 - p0) + 1e-9
-            extent = np.ptp(v @ np.linalg.svd(v - v.mean(0))[2].T, axis=0)
+            extent = np.ptp(v @ np.linalg.svd(v - v.mean(0), full_matrices=False)[2].T, axis=0)
             assert np.linalg.norm(p1 - p0) == pytest.approx(extent.max(), rel=1e-9)
             assert np.linalg.norm(p0) <= np.linalg.norm(p1)  # p0 nearer the frame
 
