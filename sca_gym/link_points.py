@@ -20,7 +20,7 @@ forearm, hand; thigh, shin, foot): the principal axis of the link mesh's vertice
 between their extreme projections on it. Segment pairs add the distances between two
 segments, ``min_{s, t in [0, 1]} |a(s) - b(t)|`` with ``a(s) = a0 + s (a1 - a0)``
 (:func:`segment_distances`): closer to the meshes' distance than any pair of points
-when a hand lies along a forearm (docs/accuracy-study.md, "capsule-axis distances").
+when a hand lies along a forearm (docs/accuracy-study.md, "Capsule axes as inputs").
 """
 
 from __future__ import annotations
