@@ -46,19 +46,20 @@ static inline double cert_tanh(double v) {
     return p / q;
 }
 
-/* Gamma_k at x and, over the piece (the box c +- r of its joints), the bound L_k on
- * |dGamma_k . u|, indexed like the networks' inputs z = [q, d] (J joints, then the point
- * distances). A distance is linearised along the piece, of half-length h: at its
- * midpoint its rate along u is u[i] (signed), its rate varies by at most kappa[i] over
- * the piece and departs from the tangent by at most r[i]; so the first layer's range is
- * |W1_q| r + |W1_d d'| h + |W1_d| r_d, its slope |W1_q u + W1_d d'| + |W1_d| kappa. The
- * correlated distances of one hand move together: far tighter than bounding each one
- * by its lever arms. Each unit's rate goes to the next layer as a signed interval
- * [v - vn, v + vn] (tanh' within [d_lo, d_hi] times the pre-activation's rate), whose
- * sums keep their cancellations: within the bound sum |W| |rate| it replaces. */
-static void certify_submodel(const double *p, const int64_t *iv, int k, const double *x,
-                             const double *c, const double *r, const double *u,
-                             const double *kappa, double h_half, double *gamma, double *bound) {
+/* Gamma_k at c, the piece's midpoint, and over the piece (the box c +- r of its joints)
+ * the bound L_k on |dGamma_k . u|, indexed like the networks' inputs z = [q, d] (J
+ * joints, then the point distances). A distance is linearised along the piece, of
+ * half-length h: at its midpoint its rate along u is u[i] (signed), its rate varies by
+ * at most kappa[i] over the piece and departs from the tangent by at most r[i]; so the
+ * first layer's range is |W1_q| r + |W1_d d'| h + |W1_d| r_d, its slope
+ * |W1_q u + W1_d d'| + |W1_d| kappa. The correlated distances of one hand move
+ * together: far tighter than bounding each one by its lever arms. Each unit's rate goes
+ * to the next layer as a signed interval [v - vn, v + vn] (tanh' within [d_lo, d_hi]
+ * times the pre-activation's rate), whose sums keep their cancellations: within the
+ * bound sum |W| |rate| it replaces. */
+static void certify_submodel(const double *p, const int64_t *iv, int k, const double *c,
+                             const double *r, const double *u, const double *kappa,
+                             double h_half, double *gamma, double *bound) {
     const int64_t J = iv[5];
     const int K = (int)iv[0], W = (int)iv[1], n1 = (int)iv[2], n2 = (int)iv[3],
               n3 = (int)iv[4];
@@ -75,10 +76,9 @@ static void certify_submodel(const double *p, const int64_t *iv, int k, const do
      * that the next layer's sums keep their cancellations) */
     double h[MAX_WIDTH], zc[MAX_WIDTH], zr[MAX_WIDTH], v[MAX_WIDTH], hc[MAX_WIDTH],
         hr[MAX_WIDTH], h2[MAX_WIDTH], vn[MAX_WIDTH], v2[MAX_WIDTH];
-    /* layer 1: the point (the box's centre: the piece's midpoint, x = c), the box and
-     * the direction at once; v the joints' part of the rate, zl the distances' */
+    /* layer 1: the point (the box's centre c, the piece's midpoint), the box and the
+     * direction at once; v the joints' part of the rate, zl the distances' */
     double zl[MAX_WIDTH];
-    (void)x;
     for (int o = 0; o < m1; o++) zc[o] = b1[o], zr[o] = 0.0, v[o] = 0.0, vn[o] = 0.0, zl[o] = 0.0;
     for (int t = 0; t < rows; t++) { /* past rows: padding, zero weights */
         const double ct = c[used[t]], rt = r[used[t]], ut = u[used[t]];
@@ -156,7 +156,7 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
     const int O = (int)st[1], D = (int)st[4];
     const double *sp = p + K * (W * n1 + n1 + n1 * n2 + n2 + n2 * n3 + 2 * n3 + 1),
                  *lever = sp + 33 * st[2] + 3 * st[3];
-    double delta[MAX_WIDTH], u[MAX_Z], x[MAX_Z], c[MAX_Z], r[MAX_Z], kappa[MAX_Z];
+    double delta[MAX_WIDTH], u[MAX_Z], c[MAX_Z], r[MAX_Z], kappa[MAX_Z];
     double g[O ? D : 1], curv[O ? D : 1], vel[O ? 3 * MAX_STAGE_POINTS : 1];
     double fr[O ? 12 * MAX_STAGE_FRAMES : 1], wax[O ? 3 * MAX_STAGE_FRAMES : 1],
         pts[O ? 3 * MAX_STAGE_POINTS : 1], ud[O ? 5 * MAX_Z : 1];
@@ -224,14 +224,13 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
         for (int j = 0; j < J; j++) {
             const double qa = q1[j] + a * delta[j], qb = q1[j] + b * delta[j];
             /* the box's centre is the midpoint: Gamma is evaluated there */
-            x[j] = c[j] = q1[j] + m * delta[j];
+            c[j] = q1[j] + m * delta[j];
             r[j] = 0.5 * fabs(qb - qa) + 4e-16 * (fabs(qa) + fabs(qb));
         }
         const double half = 0.5 * (b - a) * length; /* the piece's half-length */
-        if (mask & reads) { /* x and c are the same posture, the piece's midpoint */
-            points_forward_f64(x, J, st, sp, fr, wax, pts, ud, x);
+        if (mask & reads) { /* the distances at the midpoint into c[J ...] */
+            points_forward_f64(c, J, st, sp, fr, wax, pts, ud, c);
             points_rates_f64(st, fr, wax, pts, ud, u, u + J, vel);
-            for (int i = 0; i < J + D; i++) c[i] = x[i];
             for (int i = 0; i < D; i++) {
                 /* the tangent, within r of the distance and kappa of its rate; or, where
                  * that is wider (the piece reaches d = 0, or the curvature bound
@@ -240,7 +239,7 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
                  * speed, at most the largest of its ends' at the piece's midpoint (the
                  * relative velocity is bilinear in s, t) plus curv per unit length
                  * (their accelerations), and at most g everywhere. */
-                const double dmin = x[J + i] - g[i] * half;
+                const double dmin = c[J + i] - g[i] * half;
                 const double kap = dmin > 1e-9 ? curv[i] + g[i] * g[i] / dmin : 1e30;
                 if (segment[i] || kap * half >= g[i]) {
                     double speed = 0.0;
@@ -265,7 +264,7 @@ static int certify_segment(const double *q1, const double *q2, const double *p,
         for (int i = 0; i < n_rows; i++) {
             if (!(mask >> i & 1)) continue; /* certified over a parent piece */
             double gamma, bound;
-            certify_submodel(p, iv, (int)rows[i], x, c, r, u, kappa, half, &gamma, &bound);
+            certify_submodel(p, iv, (int)rows[i], c, r, u, kappa, half, &gamma, &bound);
             if (!(gamma > margins[i])) return 0; /* NaN never passes */
             if (!(gamma - 0.5 * piece * bound > margins[i] + CERTIFY_EPS))
                 open |= (uint64_t)1 << i;
