@@ -138,6 +138,14 @@ def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     ``d = |a0 + s (a1 - a0) - b0 - t (b1 - b0)|`` the least over ``s, t in [0, 1]``
     (Ericson, Real-Time Collision Detection, 5.1.9; a segment of length 0 is a point).
     """
+    diff, s, t = closest_points(a0, a1, b0, b1)
+    return np.linalg.norm(diff, axis=-1), s, t
+
+
+def closest_points(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(a(s) - b(t), s, t)`` (..., 3), (...,), (...,) at the closest points of the
+    segments (:func:`segment_distances`, whose ``d`` is the difference's norm)."""
     u, v, r = a1 - a0, b1 - b0, a0 - b0
     a, e = (u * u).sum(-1), (v * v).sum(-1)
     b, c, f = (u * v).sum(-1), (u * r).sum(-1), (v * r).sum(-1)
@@ -154,8 +162,7 @@ def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
                      np.where(t > 1.0, np.where(a > tiny, np.clip((b - c) / a, 0.0, 1.0),
                                                 0.0), s))
     t = np.clip(t, 0.0, 1.0)
-    d = np.linalg.norm(r + u * s[..., None] - v * t[..., None], axis=-1)
-    return d, s, t
+    return r + u * s[..., None] - v * t[..., None], s, t
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..batch_kinematics import BatchForwardKinematics, joint_rotations, skew
 from ..joints import MIRROR_FLIPPED, mirror_name
-from ..link_points import PointDistances, segment_distances
+from ..link_points import PointDistances, closest_points
 from ..robot import ICub
 
 
@@ -326,14 +326,15 @@ class PointsStage:
         out[:, :self.n_joints] = q
         _, points = evaluated or self.evaluate(q)
         for o in self.outputs:
-            out[:, o.offset:o.offset + len(o)] = self._closest(o, points)[0]
+            out[:, o.offset:o.offset + len(o)] = self._closest(o, points)[1]
         return out
 
     def _closest(self, o: PointsOutput, points: list) -> tuple[np.ndarray, ...]:
-        """``(d, s, t)`` (N, D + S) of output o's distances, with the world points of
-        the chains (:meth:`evaluate`)."""
+        """``(diff, d, s, t)`` of output o's distances, with the world points of the
+        chains (:meth:`evaluate`): a(s) - b(t) (N, D + S, 3), its norm, s and t."""
         pa, pb = points[o.a][:, o.ends[:, :2]], points[o.b][:, o.ends[:, 2:]]
-        return segment_distances(pa[:, :, 0], pa[:, :, 1], pb[:, :, 0], pb[:, :, 1])
+        diff, s, t = closest_points(pa[:, :, 0], pa[:, :, 1], pb[:, :, 0], pb[:, :, 1])
+        return diff, np.linalg.norm(diff, axis=-1), s, t
 
     def chain_rule(self, q: np.ndarray, grad_z: np.ndarray,
                    evaluated: tuple | None = None) -> np.ndarray:
@@ -344,10 +345,7 @@ class PointsStage:
             return out
         frames, points = evaluated or self.evaluate(q)
         for o in self.outputs:
-            d, s, t = self._closest(o, points)
-            pa, pb = points[o.a][:, o.ends[:, :2]], points[o.b][:, o.ends[:, 2:]]
-            diff = (pa[:, :, 0] + s[..., None] * (pa[:, :, 1] - pa[:, :, 0])
-                    - pb[:, :, 0] - t[..., None] * (pb[:, :, 1] - pb[:, :, 0]))
+            diff, d, s, t = self._closest(o, points)
             u = diff / np.maximum(d, 1e-12)[..., None]
             f = grad_z[:, o.output, o.offset:o.offset + len(o), None] * u  # (N, D, 3)
             for chain, side, sign, w in ((o.a, 0, 1.0, s), (o.b, 2, -1.0, t)):

@@ -48,7 +48,7 @@ class TorchPointsKernel:
 
     def _closest(self, pa, pb):
         """``(diff, d, s, t)`` of the segments pa[:, :, 0]-pa[:, :, 1] and pb's (n, D, 2,
-        3): :func:`sca_gym.link_points.segment_distances` on tensors."""
+        3): :func:`sca_gym.link_points.closest_points` on tensors, and the norm."""
         torch = self.torch
         a0, b0 = pa[:, :, 0], pb[:, :, 0]
         u, v, r = pa[:, :, 1] - a0, pb[:, :, 1] - b0, a0 - b0
