@@ -198,11 +198,10 @@ class PointDistances:
         a, b = (limb_points(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
         if pairs is None:
             pairs = np.array([(i, j) for i in range(len(a)) for j in range(len(b))])
+        sa, sb = (limb_segments(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
         pairs = _indices(pairs, len(a), len(b), "point")
         segment_pairs = _indices(np.zeros((0, 2)) if segment_pairs is None else
-                                 segment_pairs, len(SEGMENT_LINKS["arm"]),
-                                 len(SEGMENT_LINKS["arm"]), "segment")
-        sa, sb = (limb_segments(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
+                                 segment_pairs, len(sa), len(sb), "segment")
         return cls(a, b, pairs, sa, sb, segment_pairs)
 
     @classmethod

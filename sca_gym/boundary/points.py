@@ -230,12 +230,13 @@ class PointsStage:
         faster than its fastest candidate: a segment's row takes the larger of its
         ends' lever arms on each side."""
         out = np.zeros((self.size - self.n_joints, self.n_joints))
+        levers = [np.array([self._levers(c, p) for p in range(len(c.point_link))])
+                  for c in self.chains]  # (P, J) per chain, shared between outputs
         for o in self.outputs:
             rows = slice(o.offset - self.n_joints, o.offset - self.n_joints + len(o))
-            for side, chain in ((0, self.chains[o.a]), (2, self.chains[o.b])):
-                levers = np.array([self._levers(chain, p)
-                                   for p in range(len(chain.point_link))])
-                out[rows] += np.maximum(levers[o.ends[:, side]], levers[o.ends[:, side + 1]])
+            for side, chain in ((0, o.a), (2, o.b)):
+                lever = levers[chain]
+                out[rows] += np.maximum(lever[o.ends[:, side]], lever[o.ends[:, side + 1]])
         return out
 
     def _levers(self, chain: Chain, p: int) -> np.ndarray:
