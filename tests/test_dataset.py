@@ -208,3 +208,85 @@ def test_a_dataset_grows_to_the_larger_dataset_of_the_same_seed(tmp_path, refere
     generate_dataset(DatasetConfig(**{**SMALL.to_dict(), "size": 250}), odd, **QUIET)
     with pytest.raises(ValueError, match="partial chunk"):
         generate_dataset(big, odd, **QUIET)
+
+
+@pytest.fixture(scope="module")
+def pickup_anchors(robot):
+    from sca_gym.dataset.anchors import anchor_features
+    from sca_gym.ik import pickup
+
+    q = pickup.pickup_postures(robot, pickup.sample_boxes(3, 1))
+    return q, anchor_features(robot, submodel(2), q)  # left arm vs left leg
+
+
+def test_a_dataset_around_anchors_is_drawn_near_them_and_resumes(tmp_path, pickup_anchors):
+    from sca_gym.dataset.anchors import digest
+
+    q, anchors = pickup_anchors
+    assert q.shape == (45, 29) and anchors.shape == (45, 16)  # 3 boxes x 15 iterates
+    plain = DatasetConfig(submodel=2, size=300, chunk_size=100, seed=3)
+    config = DatasetConfig(**{**plain.to_dict(), "around": digest(anchors),
+                              "spread": (0.01, 0.05)})
+    assert "around" not in plain.to_dict() and config.key != plain.key
+    out = str(tmp_path / "around")
+    generate_dataset(config, out, anchors=anchors, **QUIET)
+    data = load_dataset(out)
+    assert np.bincount(data.bucket, minlength=3).tolist() == [150, 105, 45]
+
+    def nearest(x):  # L-inf distance of each record to its nearest anchor
+        return np.abs(x[:, None, :] - anchors[None]).max(axis=2).min(axis=1)
+
+    # the free bucket holds base proposals only: an anchor plus noise of scale <= 0.05
+    assert np.median(nearest(data.features[data.bucket == 2])) < 0.2
+    uniform = np.random.default_rng(0).random((100, 16))
+    assert np.median(nearest(uniform)) > 0.4
+    # resuming needs no anchors: the folder keeps them
+    os.remove(chunk_path(out, 1))
+    generate_dataset(config, out, **QUIET)
+    _same(data, load_dataset(out))
+    with pytest.raises(ValueError, match="needs them"):
+        generate_dataset(config, str(tmp_path / "none"), **QUIET)
+    with pytest.raises(ValueError, match="not the configuration's"):
+        generate_dataset(config, str(tmp_path / "other"), anchors=anchors[:-1], **QUIET)
+
+
+def test_bad_anchors_are_refused_with_what_is_wrong(robot, pickup_anchors, tmp_path):
+    from sca_gym.dataset.anchors import anchor_features, digest, load_anchors, save_anchors
+
+    q, anchors = pickup_anchors
+    with pytest.raises(ValueError, match=r"shape \(N, 29\)"):
+        anchor_features(robot, submodel(2), q[:, :14])
+    bad = q.copy()
+    bad[4, 20] = np.nan
+    with pytest.raises(ValueError, match="anchor 4 holds NaN"):
+        anchor_features(robot, submodel(2), bad)
+    bad = q.copy()
+    j = submodel(2).features[0]
+    bad[7, j] = robot.upper[j] + 0.1
+    with pytest.raises(ValueError, match=f"anchor 7: joint {robot.joint_names[j]}"):
+        anchor_features(robot, submodel(2), bad)
+    save_anchors(str(tmp_path), anchors[:-1])
+    with pytest.raises(ValueError, match="other anchors"):
+        load_anchors(str(tmp_path), digest(anchors), 16)
+    with open(tmp_path / "anchors.npz", "r+b") as fh:
+        fh.seek(60)
+        fh.write(b"\xff" * 16)
+    with pytest.raises(ValueError, match="not a readable anchors file"):
+        load_anchors(str(tmp_path), digest(anchors), 16)
+
+
+def test_datasets_of_one_submodel_load_as_one(tmp_path, reference):
+    from sca_gym.dataset import load_datasets
+
+    out = str(tmp_path / "seed4")
+    generate_dataset(DatasetConfig(**{**SMALL.to_dict(), "seed": 4}), out, **QUIET)
+    first = str(tmp_path / "seed3")
+    generate_dataset(SMALL, first, **QUIET)
+    both = load_datasets([first, out])
+    assert len(both) == 600 and [p["records"] for p in both.manifest["parts"]] == [300, 300]
+    np.testing.assert_array_equal(both.features[:300], reference.features)
+    assert both.manifest["counts"]["collided"] == 300
+    other = str(tmp_path / "sm4")
+    generate_dataset(DatasetConfig(submodel=4, size=100, chunk_size=100), other, **QUIET)
+    with pytest.raises(ValueError, match="submodel: 4 != 1"):
+        load_datasets([first, other])

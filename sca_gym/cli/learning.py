@@ -11,22 +11,66 @@ from ..geometry import GEOMETRIES
 from .common import RESULTS, robot_of
 
 
+def _anchors(args: argparse.Namespace):
+    """The anchors' features of ``--around`` (None without it)."""
+    if args.around is None:
+        return None
+    import numpy as np
+
+    from ..dataset.anchors import anchor_features
+    from ..submodels import submodel
+
+    try:
+        postures = np.load(args.around, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--around {args.around}: not a readable .npy file of postures "
+                         f"({exc}); write one with `sca-gym pickup-postures` or "
+                         f"numpy.save") from exc
+    if not isinstance(postures, np.ndarray):
+        raise ValueError(f"--around {args.around}: an .npz archive; give an .npy file of "
+                         f"one (N, 29) array of postures in radians")
+    return anchor_features(robot_of(args), submodel(args.submodel), postures)
+
+
 def cmd_dataset(args: argparse.Namespace) -> int:
     from ..dataset import DatasetConfig, generate_dataset
+    from ..dataset.anchors import digest
     from ..labels import COLLIDED, NEAR
 
+    anchors = _anchors(args)
     config = DatasetConfig(
         submodel=args.submodel, size=args.size, seed=args.seed, margin=args.margin,
         near_band=args.near_band if args.near_band is not None else NEAR - COLLIDED,
         ratios=None if args.uniform else tuple(args.ratios), balance=args.balance,
         budget=args.budget, chunk_size=args.chunk_size, quantize=args.quantize,
         geometry=args.geometry, at_limits=args.at_limits,
+        around=None if anchors is None else digest(anchors), spread=tuple(args.spread),
         robot=args.model)
     manifest = generate_dataset(config, args.out, workers=args.workers, backend=args.backend,
-                                ray_address=args.ray_address, progress=not args.quiet)
+                                ray_address=args.ray_address, progress=not args.quiet,
+                                anchors=anchors)
     dep = manifest["departure_from_uniform"]
     print(f"{args.out}: {manifest['records']} records {manifest['counts']}; uniform label "
           f"rates {dep['uniform_label_rates']}; perturbed share {dep['perturbed_share']:.2f}")
+    return 0
+
+
+def cmd_pickup_postures(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..ik import pickup
+
+    robot = robot_of(args)
+    boxes = pickup.sample_boxes(args.boxes, args.seed, pickup.BOX_RANGE)
+    q = pickup.pickup_postures(robot, boxes, iterations=args.iterations)
+    if args.mirror:
+        q = np.concatenate([q, robot.mirror(q)])
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    os.makedirs(out_dir, exist_ok=True)
+    np.save(args.out, q)
+    print(f"wrote {args.out}: {len(q)} postures (29 joints, rad) of the plain pick-up IK "
+          f"towards {args.boxes} boxes (seed {args.seed})"
+          + (", with their mirror images" if args.mirror else ""))
     return 0
 
 
@@ -229,8 +273,26 @@ def register(sub) -> None:
     p.add_argument("--at-limits", type=float, default=0.0, metavar="SHARE",
                    help="share of the joints of each uniform proposal put at one of their "
                         "limits (the joint box's corners, where saturating policies go)")
+    p.add_argument("--around", metavar="POSTURES.npy",
+                   help="draw the proposals around these postures (N, 29) in radians "
+                        "instead of uniformly: where a task goes (sca-gym pickup-postures)")
+    p.add_argument("--spread", type=float, nargs=2, default=(0.01, 0.1),
+                   metavar=("LOW", "HIGH"), help="with --around: range of the log-uniform "
+                   "noise scale around a posture, as a share of each joint's range")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_dataset)
+    p = sub.add_parser("pickup-postures", help="postures of the plain pick-up IK, anchors "
+                       "for `sca-gym dataset --around`")
+    p.add_argument("--boxes", type=int, default=2000, help="boxes, drawn in the "
+                   "benchmark's area (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=1, help="box seed; the IK benchmark's is 0 "
+                   "(default: %(default)s)")
+    p.add_argument("--iterations", type=int, default=15,
+                   help="IK iterations per box (default: %(default)s)")
+    p.add_argument("--mirror", action="store_true",
+                   help="add each posture's mirror image (left and right swapped)")
+    p.add_argument("--out", required=True, help="output .npy, (N, 29) radians")
+    p.set_defaults(func=cmd_pickup_postures)
     p = sub.add_parser("pack", help="pack a dataset folder into one compact npz file")
     p.add_argument("dataset", help="dataset folder")
     p.add_argument("file", help="output .npz")
@@ -247,7 +309,10 @@ def register(sub) -> None:
                    "point pairs)")
     p.add_argument("--kernel-size", type=int, default=20000,
                    help="records the svm / sparse-svm is trained on")
-    p.add_argument("--data", required=True, help="dataset folder or packed file")
+    p.add_argument("--data", required=True, nargs="+", metavar="DATA",
+                   help="dataset folder or packed file; several (of one submodel) train "
+                        "together, e.g. uniform data and data drawn --around a task's "
+                        "postures")
     p.add_argument("--out", required=True, help="model folder (smNN.npz + smNN.json)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--margin", type=float, help="collided threshold, m (default: the "

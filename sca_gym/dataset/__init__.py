@@ -6,10 +6,11 @@
 """
 
 from .config import BUCKETS, RATIOS, DatasetConfig
-from .generate import generate_dataset, load_dataset
+from .generate import generate_dataset, load_dataset, load_datasets
 from .pack import pack_dataset
 from .sampler import generate_chunk
 from .store import CorruptChunk, Dataset
 
 __all__ = ["BUCKETS", "RATIOS", "CorruptChunk", "Dataset", "DatasetConfig",
-           "generate_chunk", "generate_dataset", "load_dataset", "pack_dataset"]
+           "generate_chunk", "generate_dataset", "load_dataset", "load_datasets",
+           "pack_dataset"]

@@ -21,6 +21,9 @@ from ..submodels import submodel
 RATIOS = (0.50, 0.35, 0.15)
 BUCKETS = ("collided", "near", "free")
 BALANCE = ("perturb", "none")
+#: Default scale range of the noise around an anchor (normalised units): 1-10 % of each
+#: joint's range, the balancing perturbations' own.
+SPREAD = (0.01, 0.1)
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,11 @@ class DatasetConfig:
             saturating policies and IK solutions rest and plain uniform sampling never
             goes. 0 (the default, left out of :meth:`to_dict` like "exact") is plain
             uniform sampling.
+        around: None (uniform proposals), or the digest of the anchors the proposals
+            are drawn around (:mod:`sca_gym.dataset.anchors`; the anchors are kept in
+            the dataset folder). Left out of :meth:`to_dict` when None, with ``spread``.
+        spread: (low, high) of the log-uniform scale of the Gaussian noise around an
+            anchor, normalised units (a share of each joint's range).
     """
 
     submodel: int
@@ -75,6 +83,8 @@ class DatasetConfig:
     robot: str = DEFAULT_MODEL
     geometry: str = "exact"
     at_limits: float = 0.0
+    around: str | None = None
+    spread: tuple[float, float] = SPREAD
 
     def __post_init__(self) -> None:
         from ..geometry import check_geometry
@@ -104,6 +114,13 @@ class DatasetConfig:
             raise ValueError(f"family must be a positive integer, got {self.family!r}")
         if not (math.isfinite(self.at_limits) and 0.0 <= self.at_limits <= 1.0):
             raise ValueError(f"at_limits must be a share in [0, 1], got {self.at_limits!r}")
+        if self.around is not None and not (isinstance(self.around, str) and self.around):
+            raise ValueError(f"around must be None or an anchors digest, got {self.around!r}")
+        spread = tuple(float(v) for v in self.spread)
+        if len(spread) != 2 or not (0.0 < spread[0] <= spread[1] <= 1.0):
+            raise ValueError(f"spread must be (low, high) with 0 < low <= high <= 1 "
+                             f"(shares of each joint's range), got {self.spread!r}")
+        object.__setattr__(self, "spread", spread)
         if self.budget < 1:
             raise ValueError(f"budget must be >= 1 proposal per record, got {self.budget}")
 
@@ -141,6 +158,10 @@ class DatasetConfig:
             del d["geometry"]
         if d["at_limits"] == 0.0:
             del d["at_limits"]
+        if d["around"] is None:
+            del d["around"], d["spread"]
+        else:
+            d["spread"] = list(self.spread)
         return d
 
     @classmethod
@@ -152,6 +173,8 @@ class DatasetConfig:
         d = dict(d)
         if d.get("ratios") is not None:
             d["ratios"] = tuple(d["ratios"])
+        if "spread" in d:
+            d["spread"] = tuple(d["spread"])
         return cls(**d)
 
     @property

@@ -58,12 +58,12 @@ def _checker(model: str, geometry: str = "exact") -> MeshChecker:
     return _CHECKERS[model, geometry]
 
 
-def make_chunk(config: dict, index: int) -> dict:
+def make_chunk(config: dict, index: int, anchors: np.ndarray | None = None) -> dict:
     """Chunk ``index`` of the dataset ``config`` (a dict): the task every backend runs."""
     from .sampler import generate_chunk
 
     cfg = DatasetConfig.from_dict(config)
-    return generate_chunk(cfg, index, _checker(cfg.robot, cfg.geometry))
+    return generate_chunk(cfg, index, _checker(cfg.robot, cfg.geometry), anchors)
 
 
 def _manifest(config: DatasetConfig, robot: ICub, checker_pairs: list) -> dict:
@@ -84,6 +84,27 @@ def _manifest(config: DatasetConfig, robot: ICub, checker_pairs: list) -> dict:
                          f"bounds",
         "chunks": config.n_chunks,
     }
+
+
+def _anchors(config: DatasetConfig, out: str, anchors: np.ndarray | None) -> np.ndarray | None:
+    """The anchors of a dataset drawn around them: the folder's own (checked against the
+    configuration's digest), or the given ones, which a folder without them keeps."""
+    from .anchors import ANCHORS, digest, load_anchors, save_anchors
+
+    if config.around is None:
+        if anchors is not None:
+            raise ValueError("anchors given for a dataset of uniform proposals; set the "
+                             "configuration's around to their digest")
+        return None
+    dim = submodel(config.submodel).dim
+    if anchors is not None:
+        anchors = np.asarray(anchors, dtype=np.float32)
+        if anchors.ndim != 2 or anchors.shape[1] != dim or digest(anchors) != config.around:
+            raise ValueError(f"the anchors given are not the configuration's ({config.around})")
+        if not os.path.exists(os.path.join(out, ANCHORS)):
+            save_anchors(out, anchors)
+            return anchors
+    return load_anchors(out, config.around, dim)
 
 
 def _prepare(config: DatasetConfig, out: str, robot: ICub) -> dict:
@@ -202,15 +223,16 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="sca-gym-parent-watch").start()
 
 
-def _run_local(config: DatasetConfig, pending: list[int], workers: int):
+def _run_local(config: DatasetConfig, pending: list[int], workers: int,
+               anchors: np.ndarray | None):
     cfg = config.to_dict()
     if workers == 1:
         for i in pending:
-            yield i, make_chunk(cfg, i)
+            yield i, make_chunk(cfg, i, anchors)
         return
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
                              initializer=_watch_parent, initargs=(os.getpid(),)) as pool:
-        futures = {pool.submit(make_chunk, cfg, i): i for i in pending}
+        futures = {pool.submit(make_chunk, cfg, i, anchors): i for i in pending}
         try:
             while futures:
                 finished, _ = wait(futures, return_when=FIRST_COMPLETED)
@@ -222,7 +244,7 @@ def _run_local(config: DatasetConfig, pending: list[int], workers: int):
 
 
 def _run_ray(config: DatasetConfig, pending: list[int], workers: int,
-             address: str | None):
+             address: str | None, anchors: np.ndarray | None):
     try:
         import ray
     except ImportError as exc:
@@ -233,8 +255,8 @@ def _run_ray(config: DatasetConfig, pending: list[int], workers: int,
         ray.init(log_to_driver=False, **kwargs)
     try:
         task = ray.remote(num_cpus=1)(make_chunk)
-        cfg = ray.put(config.to_dict())
-        refs = {task.remote(cfg, i): i for i in pending}
+        cfg, shared = ray.put(config.to_dict()), ray.put(anchors)
+        refs = {task.remote(cfg, i, shared): i for i in pending}
         while refs:
             finished, _ = ray.wait(list(refs), num_returns=1)
             yield refs.pop(finished[0]), ray.get(finished[0])
@@ -245,7 +267,8 @@ def _run_ray(config: DatasetConfig, pending: list[int], workers: int,
 
 def generate_dataset(config: DatasetConfig, out: str, workers: int = 1,
                      backend: str = "local", ray_address: str | None = None,
-                     progress: bool = False, log: Callable[[str], None] = print) -> dict:
+                     progress: bool = False, log: Callable[[str], None] = print,
+                     anchors: np.ndarray | None = None) -> dict:
     """Generate (or resume) the dataset ``config`` in folder ``out``; returns the
     final manifest.
 
@@ -256,6 +279,9 @@ def generate_dataset(config: DatasetConfig, out: str, workers: int = 1,
         ray_address: address of a running Ray cluster (e.g. ``"auto"``).
         progress: show a tqdm bar (samples/s, bucket fill, ETA).
         log: where reports go (corrupt chunks, shortfalls).
+        anchors: for a dataset drawn around anchors (``config.around``), their features
+            (n, dim) in [0, 1] (:func:`sca_gym.dataset.anchors.anchor_features`); needed
+            for a new folder only, which keeps them.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; use one of {BACKENDS}")
@@ -264,13 +290,17 @@ def generate_dataset(config: DatasetConfig, out: str, workers: int = 1,
     if os.path.exists(out) and not os.path.isdir(out):
         raise ValueError(f"{out} exists and is not a folder")
     with folder_lock(out):
-        return _generate(config, out, workers, backend, ray_address, progress, log)
+        return _generate(config, out, workers, backend, ray_address, progress, log, anchors)
 
 
-def _generate(config, out, workers, backend, ray_address, progress, log) -> dict:
+def _generate(config, out, workers, backend, ray_address, progress, log, anchors) -> dict:
     robot = ICub(config.robot)
     dim = submodel(config.submodel).dim
+    if config.around is not None and anchors is None and read_manifest(out) is None:
+        raise ValueError(f"a new dataset drawn around anchors needs them (digest "
+                         f"{config.around}); pass the postures file with --around")
     manifest = _prepare(config, out, robot)
+    anchors = _anchors(config, out, anchors)
     done, pending = _scan(config, out, dim, manifest, log)
 
     bar = None
@@ -283,8 +313,8 @@ def _generate(config, out, workers, backend, ray_address, progress, log) -> dict
         log = bar.write
     quota = np.array([config.quotas(config.chunk_rows(i)) for i in range(config.n_chunks)]
                      ).sum(axis=0)
-    runner = (_run_local(config, pending, workers) if backend == "local"
-              else _run_ray(config, pending, workers, ray_address))
+    runner = (_run_local(config, pending, workers, anchors) if backend == "local"
+              else _run_ray(config, pending, workers, ray_address, anchors))
     try:
         for i, records in runner:
             write_chunk(out, config, i, records)
@@ -388,3 +418,41 @@ def load_dataset(path: str) -> Dataset:
         raise ValueError(f"{path}: dataset generation did not finish; rerun the same "
                          f"`sca-gym dataset` command")
     return Dataset(manifest=manifest, **data)
+
+
+def load_datasets(paths: list[str]) -> Dataset:
+    """Complete datasets of one submodel, concatenated in the given order: uniform
+    training data and data drawn where a task goes (``--around``), for instance.
+
+    The parts must share the submodel, robot model and hash, geometry and thresholds,
+    so that labels and distances mean the same in each. The result's manifest is the
+    first part's, with ``parts`` listing every part (path, configuration, records,
+    content hash)."""
+    if isinstance(paths, str):
+        paths = [paths]
+    if not paths:
+        raise ValueError("no dataset given")
+    parts = [load_dataset(p) for p in paths]
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    same = ("submodel", "robot", "geometry", "margin", "near_band")
+    for path, part in zip(paths[1:], parts[1:], strict=True):
+        diff = [f"{k}: {getattr(part.config, k)!r} != {getattr(first.config, k)!r}"
+                for k in same if getattr(part.config, k) != getattr(first.config, k)]
+        if part.manifest["robot"]["hash"] != first.manifest["robot"]["hash"]:
+            diff.append("robot hash (other URDF/mesh files)")
+        if part.manifest["pairs"] != first.manifest["pairs"]:
+            diff.append("checked link pairs")
+        if diff:
+            raise ValueError(f"{path} cannot train with {paths[0]}: " + "; ".join(diff))
+    manifest = dict(first.manifest)
+    manifest["parts"] = [{"path": p, "config": d.manifest["config"],
+                          "config_key": d.manifest["config_key"], "records": len(d),
+                          "content_hash": d.content_hash}
+                         for p, d in zip(paths, parts, strict=True)]
+    manifest["counts"] = {k: int(sum(d.manifest["counts"][k] for d in parts))
+                          for k in first.manifest["counts"]}
+    return Dataset(manifest=manifest, **{k: np.concatenate([getattr(d, k) for d in parts])
+                                         for k in ("features", "label", "distance", "pair",
+                                                   "bucket", "source")})

@@ -4,7 +4,10 @@ A chunk is filled from batches of *proposals*, each labelled by the exact
 :class:`~sca_gym.MeshChecker` (distance exact below the near threshold):
 
 * **uniform** proposals: the submodel's features uniform in [0, 1] (its joints uniform
-  within their limits), every other joint at :meth:`ICub.zero`;
+  within their limits), every other joint at :meth:`ICub.zero`; for a dataset drawn
+  around anchors (``config.around``, :mod:`sca_gym.dataset.anchors`), an anchor plus
+  Gaussian noise of a log-uniform scale in ``config.spread``, reflected into [0, 1],
+  in their place (they keep the name: they are the draws the buckets sample);
 * **perturbed** proposals (``balance="perturb"``): a posture already found below the
   near threshold in this chunk, plus Gaussian noise of a log-uniform scale in
   [0.01, 0.1] (normalised units), reflected back into [0, 1]. They are used only while
@@ -71,12 +74,32 @@ def submodel_postures(robot: ICub, sm: Submodel, x: np.ndarray) -> np.ndarray:
     return q
 
 
-def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> dict:
+def _base_draws(rng: np.random.Generator, m: int, dim: int, anchors: np.ndarray | None,
+                spread: tuple[float, float]) -> np.ndarray:
+    """``m`` proposals (m, dim): uniform, or around randomly picked anchors."""
+    if anchors is None:
+        return rng.random((m, dim))
+    pick = anchors[rng.integers(0, len(anchors), m)]
+    sigma = np.exp(rng.uniform(*np.log(spread), (m, 1)))
+    return _reflect(pick + sigma * rng.standard_normal((m, dim)))
+
+
+def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker,
+                   anchors: np.ndarray | None = None) -> dict:
     """Records of chunk ``index``: a dict of arrays ``features`` (n, dim) float32,
     ``label`` (n,) int8 (0 collided, 1 near, 2 free), ``distance`` (n,) float32 in
     metres (exact below ``config.near``, a lower bound above), ``pair`` (n,) int16 index
     into the submodel's checked pairs, ``bucket`` and ``source`` (n,) int8; and
-    ``stats``, a JSON-ready dict of proposals and acceptance."""
+    ``stats``, a JSON-ready dict of proposals and acceptance. ``anchors``: the
+    anchors' features (n_anchors, dim) of a dataset drawn around them."""
+    if config.around is not None:
+        from .anchors import digest
+
+        if anchors is None or digest(anchors) != config.around:
+            raise ValueError(f"this dataset is drawn around anchors {config.around}; "
+                             f"pass those anchors")
+    elif anchors is not None:
+        raise ValueError("anchors given for a dataset of uniform proposals (around=None)")
     if not config.near <= checker.cutoff < math.inf:
         raise ValueError(f"the checker's cutoff {checker.cutoff} m must be finite and at "
                          f"least the near threshold {config.near} m")
@@ -123,7 +146,7 @@ def generate_chunk(config: DatasetConfig, index: int, checker: MeshChecker) -> d
             if targets and any(seeds_of[b].size for b in (0, 1)):
                 rest = any(need[b] > 0 and b not in targets for b in range(3))
                 n_pert = m // 2 if rest else m - m // 4
-        uniform = rng.random((m, sm.dim))
+        uniform = _base_draws(rng, m, sm.dim, anchors, config.spread)
         if config.at_limits > 0.0:  # some joints at a limit (the draws only then)
             at = rng.random(uniform.shape) < config.at_limits
             uniform[at] = rng.integers(0, 2, int(at.sum()))

@@ -92,3 +92,21 @@ def pickup_tasks(robot: ICub, q0: np.ndarray, box: np.ndarray,
 def hand_error(errors: dict[str, float]) -> float:
     """The paper's d = (|e_left| + |e_right|) / 2 from an :class:`IKResult`'s errors (m)."""
     return 0.5 * (errors["l_hand_position"] + errors["r_hand_position"])
+
+
+def pickup_postures(robot: ICub, boxes: np.ndarray, iterations: int = 15,
+                    damping: float = DAMPING) -> np.ndarray:
+    """Every iterate of the plain IK (no self-collision handling) from the standing
+    configuration towards each box of ``boxes`` (n, 3): the joint postures (m, 29), in
+    radians, where the pick-up task takes the arms, collided ones included.
+
+    They are anchors for a dataset drawn where the task goes
+    (:mod:`sca_gym.dataset.anchors`). The plain IK needs no network, so the anchors do
+    not depend on the models they are to improve."""
+    from .solver import DifferentialIK
+
+    ik = DifferentialIK(robot, solver="daqp", damping=damping, iterations=iterations)
+    q0 = standing_configuration(robot)
+    paths = [ik.solve(q0, pickup_tasks(robot, q0, box), path=True).path[1:, 7:]
+             for box in np.asarray(boxes, dtype=float).reshape(-1, 3)]
+    return np.concatenate(paths)

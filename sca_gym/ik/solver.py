@@ -54,6 +54,8 @@ class IKResult:
             solve stops there, keeping the last good q).
         errors: final task errors, name -> norm of e (m or rad).
         seconds: wall time of the iterations.
+        path: with ``solve(..., path=True)``, the configurations (iterations + 1, 36)
+            from ``q0`` to :attr:`q`; None otherwise.
     """
 
     q: np.ndarray
@@ -61,6 +63,7 @@ class IKResult:
     failures: list[tuple[int, str]] = field(default_factory=list)
     errors: dict[str, float] = field(default_factory=dict)
     seconds: float = 0.0
+    path: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -221,18 +224,20 @@ class DifferentialIK:
                           plan.flat, plan.J)
         return plan.J, plan.e
 
-    def solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
-        """Run the IK from ``q0`` (36,) towards ``tasks``; see :class:`IKResult`."""
+    def solve(self, q0: object, tasks: Sequence[Task], path: bool = False) -> IKResult:
+        """Run the IK from ``q0`` (36,) towards ``tasks``; see :class:`IKResult`
+        (``path``: keep every iterate in :attr:`IKResult.path`)."""
         if not self._busy.acquire(blocking=False):
             raise RuntimeError("this DifferentialIK is solving in another thread; it is "
                                "not thread-safe: build one DifferentialIK per thread")
         try:
-            return self._solve(q0, tasks)
+            return self._solve(q0, tasks, path)
         finally:
             self._busy.release()
 
-    def _solve(self, q0: object, tasks: Sequence[Task]) -> IKResult:
+    def _solve(self, q0: object, tasks: Sequence[Task], path: bool = False) -> IKResult:
         q = self.check_configuration(q0)
+        iterates = [q.copy()] if path else None
         plan = self._plan(tasks)
         nv = self.nv
         soft_rows = np.flatnonzero(~plan.hard)
@@ -271,11 +276,14 @@ class DifferentialIK:
             np.minimum(np.maximum(joints, self._lower, out=joints), self._upper, out=joints)
             q = q_new
             done += 1
+            if iterates is not None:
+                iterates.append(q.copy())
             if self.tol is not None and np.max(np.abs(dq)) < self.tol:
                 break
         seconds = time.perf_counter() - start
         return IKResult(q=q, iterations=done, failures=failures,
-                        errors=self.errors(q, tasks), seconds=seconds)
+                        errors=self.errors(q, tasks), seconds=seconds,
+                        path=None if iterates is None else np.array(iterates))
 
 
 @dataclass

@@ -151,9 +151,11 @@ def train_network(features: np.ndarray, collided: np.ndarray,
     return network, info
 
 
-def _dataset_summary(path: str, data) -> dict:
+def _dataset_summary(paths: list[str], data) -> dict:
     m = data.manifest
-    return {"path": path, "content_hash": data.content_hash, "records": len(data),
+    parts = {"parts": m["parts"]} if "parts" in m else {}
+    return {"path": paths[0] if len(paths) == 1 else paths,
+            "content_hash": data.content_hash, "records": len(data), **parts,
             "config": m["config"], "config_key": m["config_key"], "counts": m["counts"],
             "departure_from_uniform": m.get("departure_from_uniform"),
             "code_version": m.get("code_version")}
@@ -170,16 +172,26 @@ def sampling(config) -> str:
 
 def sampling_record(config) -> dict:
     """The sampling of a dataset for cards and metrics: ``{"sampling": ...}``, with
-    ``at_limits`` (the share of proposal joints put at a limit) where it is not 0."""
+    ``at_limits`` (the share of proposal joints put at a limit) where it is not 0 and
+    ``around`` (the anchors' digest, with their ``spread``) for a dataset drawn around
+    anchors."""
     return {"sampling": sampling(config),
-            **({"at_limits": config.at_limits} if config.at_limits else {})}
+            **({"at_limits": config.at_limits} if config.at_limits else {}),
+            **({"around": config.around, "spread": list(config.spread)}
+               if config.around else {})}
 
 
 def ground_truth(data, margin: float) -> dict:
     """The ground truth a model was trained on: collision geometry, the collided
     threshold of its labels and the sampling of its training data."""
+    from ..dataset import DatasetConfig
+
+    parts = data.manifest.get("parts")
     return {"geometry": data.config.geometry, "collided_below_m": margin,
-            **sampling_record(data.config)}
+            **sampling_record(data.config),
+            **({"parts": [{"records": p["records"],
+                           **sampling_record(DatasetConfig.from_dict(p["config"]))}
+                          for p in parts]} if parts else {})}
 
 
 def collided_labels(data, margin: float | None) -> tuple[np.ndarray, float]:
@@ -214,7 +226,7 @@ def _train_kernel(method: str, x: np.ndarray, collided: np.ndarray, seed: int,
     return model, info
 
 
-def train_model(data_path: str, out: str | None = None, method: str = "nn", seed: int = 0,
+def train_model(data_path: str | list[str], out: str | None = None, method: str = "nn", seed: int = 0,
                 margin: float | None = None, config: TrainConfig | None = None,
                 command: str | None = None, progress: bool = False,
                 kernel_size: int = 20000, hyper: dict | None = None,
@@ -222,7 +234,9 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
     """Train the boundary model of the dataset's submodel and (with ``out``) save it.
 
     Args:
-        data_path: a dataset folder or packed file (:func:`sca_gym.dataset.load_dataset`).
+        data_path: a dataset folder or packed file (:func:`sca_gym.dataset.load_dataset`),
+            or a list of them, of one submodel, trained on together
+            (:func:`sca_gym.dataset.load_datasets`).
         out: model folder; ``smNN.npz`` and ``smNN.json`` are written there.
         method: "nn" (the paper's network), "nn-points" (the network on joints and
             point distances, :mod:`sca_gym.learning.points_network`), "svm" or
@@ -235,7 +249,7 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
             pairs (:meth:`sca_gym.link_points.PointDistances.named`); default all 169
             point pairs.
     """
-    from ..dataset import load_dataset
+    from ..dataset import load_datasets
     from ..provenance import code_version
     from ..robot import ICub
     from .metrics import confusion
@@ -243,7 +257,9 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
 
     if method not in ("nn", "nn-points", "svm", "sparse-svm"):
         raise ValueError(f"unknown method {method!r}; use nn, nn-points, svm or sparse-svm")
-    data = load_dataset(data_path)
+    paths = [data_path] if isinstance(data_path, str) else list(data_path)
+    data = load_datasets(paths)
+    data_path = paths[0] if len(paths) == 1 else " + ".join(paths)
     if submodel is not None and data.config.submodel != submodel:
         raise ValueError(f"{data_path} holds a dataset of submodel {data.config.submodel}, "
                          f"not {submodel}")
@@ -278,7 +294,7 @@ def train_model(data_path: str, out: str | None = None, method: str = "nn", seed
     card = make_card(robot, data.config.submodel, margin, data.config.near, method, network)
     card["ground_truth"] = ground_truth(data, margin)
     card["training"] = {"command": command, **info}
-    card["dataset"] = _dataset_summary(data_path, data)
+    card["dataset"] = _dataset_summary(paths, data)
     card["code_version"] = code_version()
     card["metrics"] = {}
     model = BoundaryModel(network, card)
