@@ -226,8 +226,8 @@ def _train_kernel(method: str, x: np.ndarray, collided: np.ndarray, seed: int,
     return model, info
 
 
-def train_model(data_path: str | list[str], out: str | None = None, method: str = "nn", seed: int = 0,
-                margin: float | None = None, config: TrainConfig | None = None,
+def train_model(data_path: str | list[str], out: str | None = None, method: str = "nn",
+                seed: int = 0, margin: float | None = None, config: TrainConfig | None = None,
                 command: str | None = None, progress: bool = False,
                 kernel_size: int = 20000, hyper: dict | None = None,
                 submodel: int | None = None, point_pairs: list[str] | None = None):
