@@ -344,3 +344,42 @@ def test_a_recipe_trains_networks_on_named_point_distances(tmp_path):
     assert main(argv) == 0
     card = json.loads((out / "nn-1cm" / "sm08.json").read_text())
     assert card["architecture"]["point_pairs"] == pairs[:2]
+
+
+def test_a_recipe_trains_on_an_extra_part_drawn_around_the_pickup_postures(tmp_path):
+    # extra_of: submodel 2's network trains on its uniform set and on a part drawn around
+    # the plain pick-up IK's postures (and their mirror images); the card names both
+    # parts and the commands that make the extra one, which reproduce it by hand.
+    import shlex
+
+    from sca_gym.dataset import load_dataset
+
+    anchors = {"pickup": {"boxes": 3, "seed": 1, "mirror": True}}
+    recipe = {"train": {"size": 300, "seed": 0, "chunk_size": 100},
+              "tests": {"balanced": {"size": 200, "seed": 1000, "chunk_size": 100}},
+              "sets": {"nn-1cm": {"margin": 0.01, "submodels": [2], "hidden": [8, 4],
+                                  "extra_of": {"2": [{"folder": "around-pickup", "size": 200,
+                                                      "seed": 7, "chunk_size": 100,
+                                                      "spread": [0.01, 0.05],
+                                                      "anchors": anchors}]},
+                                  "max_epochs": 3, "max_minutes": 2}}}
+    path, out, data, argv = _rebuild_command(tmp_path, recipe)
+    assert main(argv) == 0
+    card_path = out / "nn-1cm" / "sm02.json"
+    card = json.loads(card_path.read_text())
+    part = str(data / "around-pickup" / "sm02")
+    assert card["dataset"]["records"] == 500
+    assert [p["records"] for p in card["dataset"]["parts"]] == [300, 200]
+    assert card["ground_truth"]["parts"][1]["spread"] == [0.01, 0.05]
+    assert shlex.split(card["training"]["command"])[4:7] == ["--data", str(data / "train"
+                                                                           / "sm02"), part]
+    postures, made = card["recipe"]["extra_commands"]
+    assert "--mirror" in postures and "--around" in made
+    by_hand = tmp_path / "by-hand"
+    assert main(shlex.split(postures)[1:]) == 0
+    assert main([*shlex.split(made.replace(part, str(by_hand)))[1:], "--workers", "1",
+                 "--quiet"]) == 0
+    assert load_dataset(str(by_hand)).content_hash == load_dataset(part).content_hash
+    trained = card["training"]["seconds"]
+    assert main(argv) == 0  # up to date: nothing is trained again
+    assert json.loads(card_path.read_text())["training"]["seconds"] == trained

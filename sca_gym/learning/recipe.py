@@ -4,7 +4,8 @@ A recipe (``models/<robot>/recipe.json``) says, per submodel, how large its trai
 dataset is and how it is drawn; which held-out test sets are drawn and how; and, per
 model set (``nn-1cm``, ``nn-3cm``), the collided threshold, the submodels and each
 one's hidden widths, method and, where a set's network wants other data than the
-others', its own training set (``train_of``). :func:`rebuild` runs it: it generates
+others', its own training set (``train_of``) and the extra parts it trains on besides
+(``extra_of``: datasets drawn around a task's postures). :func:`rebuild` runs it: it generates
 every dataset (resuming or growing what is on disk; under ``DATA_ROOT/<train
 folder>/smNN``, suffixed ``-<geometry>`` for another geometry than the exact meshes),
 packs the test sets, trains each network whose card does not already record the
@@ -19,6 +20,8 @@ import os
 import shlex
 from collections.abc import Callable
 from dataclasses import dataclass
+
+import numpy as np
 
 from .network import HIDDEN
 
@@ -73,6 +76,12 @@ class Recipe:
         folder = self._train_of(number, name).get("folder", "train")
         return os.path.join(data_root, folder + suffix, f"sm{number:02d}")
 
+    def extras(self, name: str, number: int) -> list[dict]:
+        """The extra training parts of set ``name``'s network of ``number``: dataset
+        options each, with ``folder`` and ``anchors`` (how the postures they are drawn
+        around are made: ``{"pickup": {"boxes": N, "seed": S, "mirror": bool}}``)."""
+        return [dict(e) for e in self.sets[name].get("extra_of", {}).get(str(number), [])]
+
     def hidden(self, name: str, number: int) -> tuple[int, ...]:
         spec = self.sets[name]
         return tuple(spec.get("hidden_of", {}).get(str(number), spec.get("hidden", HIDDEN)))
@@ -99,6 +108,8 @@ def _dataset_args(options: dict) -> list[str]:
         flag = "--" + k.replace("_", "-")
         if v is True:
             out.append(flag)
+        elif isinstance(v, tuple | list):
+            out += [flag, *map(str, v)]
         elif v not in (False, None):
             out += [flag, str(v)]
     return out
@@ -111,6 +122,49 @@ def _config(number: int, options: dict, geometry: str):
     if opts.pop("uniform", False):
         opts["ratios"] = None
     return DatasetConfig(submodel=number, geometry=geometry, **opts)
+
+
+def _anchor_postures(robot, spec: dict):
+    """The postures (N, 29) an extra part is drawn around, made as ``spec`` says."""
+    from ..ik import pickup
+
+    unknown = set(spec) - {"pickup"}
+    if unknown or "pickup" not in spec:
+        raise ValueError(f"unknown anchors {sorted(unknown) or spec}; the recipe knows "
+                         f"'pickup' (the plain pick-up IK's postures)")
+    opts = spec["pickup"]
+    q = pickup.pickup_postures(robot, pickup.sample_boxes(int(opts["boxes"]),
+                                                          int(opts["seed"])))
+    return np.concatenate([q, robot.mirror(q)]) if opts.get("mirror") else q
+
+
+def _anchor_command(spec: dict, path: str) -> list[str]:
+    opts = spec["pickup"]
+    return ["sca-gym", "pickup-postures", "--boxes", str(opts["boxes"]), "--seed",
+            str(opts["seed"]), *(["--mirror"] if opts.get("mirror") else []), "--out", path]
+
+
+def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
+                workers: int, progress: bool, log) -> tuple[str, list[list[str]]]:
+    """Generate (or resume) one extra training part; its folder, and the commands that
+    make it by hand."""
+    from ..dataset import generate_dataset
+    from ..dataset.anchors import anchor_features, digest
+    from ..submodels import submodel
+
+    opts = {k: v for k, v in extra.items() if k not in ("folder", "anchors")}
+    suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
+    folder = os.path.join(data_root, extra["folder"] + suffix, f"sm{number:02d}")
+    anchors = anchor_features(robot, submodel(number), _anchor_postures(robot, extra["anchors"]))
+    if "spread" in opts:
+        opts["spread"] = tuple(opts["spread"])
+    config = _config(number, {**opts, "around": digest(anchors)}, recipe.geometry)
+    generate_dataset(config, folder, workers=workers, progress=progress, log=log,
+                     anchors=anchors)
+    postures = os.path.join(data_root, "anchors", f"{extra['folder']}.npy")
+    return folder, [_anchor_command(extra["anchors"], postures),
+                    ["sca-gym", "dataset", "--submodel", str(number), *_dataset_args(opts),
+                     "--around", postures, "--out", folder]]
 
 
 def judges(config, margin: float) -> bool:
@@ -144,7 +198,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     under ``out`` (``only``: for these submodels alone). Returns ``{set name:
     {submodel: card}}``."""
     from ..boundary.boundary import SET_FILE
-    from ..dataset import generate_dataset, load_dataset, pack_dataset
+    from ..dataset import generate_dataset, load_dataset, load_datasets, pack_dataset
     from ..io import write_json
     from ..robot import ICub
     from .evaluate import evaluate_model
@@ -161,14 +215,23 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     tests_dir = os.path.join(out, "testsets" + suffix)  # one folder per geometry
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
-    train_sets: dict[str, str] = {}  # folder: content hash
+    generated: set[str] = set()
+    train_sets: dict[tuple[str, str], tuple[list[str], str, list]] = {}  # (set, k): parts,
+    # their content hash, the commands of the extra parts
     for name, spec in recipe.sets.items():
         for k in filter(keep, spec["submodels"]):
             folder = recipe.train_folder(data_root, k, name)
-            if folder not in train_sets:
+            if folder not in generated:
                 generate_dataset(_config(k, recipe.train_options(k, name), recipe.geometry),
                                  folder, workers=workers, progress=progress, log=log)
-                train_sets[folder] = load_dataset(folder).content_hash
+                generated.add(folder)
+            parts, commands = [folder], []
+            for extra in recipe.extras(name, k):
+                part, made_by = _extra_part(recipe, robot, data_root, k, extra, workers,
+                                            progress, log)
+                parts.append(part)
+                commands += made_by
+            train_sets[name, str(k)] = (parts, load_datasets(parts).content_hash, commands)
     for k in filter(keep, recipe.tested()):
         for kind, options in recipe.tests.items():
             packed = os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz")
@@ -191,22 +254,22 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             os.makedirs(target, exist_ok=True)
             write_json({"margin_m": margin, **described}, os.path.join(target, SET_FILE))
         for k in filter(keep, spec["submodels"]):
-            data = recipe.train_folder(data_root, k, name)
-            data_hash = train_sets[data]
+            parts, data_hash, extra_commands = train_sets[name, str(k)]
+            data = parts[0]
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=float(spec.get("max_minutes", max_minutes)))
             card_path = model_files(target, k)[1]
             method, pairs = recipe.method(name, k), recipe.point_pairs(name, k)
             if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs):
-                command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", data,
+                command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", *parts,
                                       "--method", method, "--margin", str(margin), "--hidden",
                                       *map(str, config.hidden),
                                       *(["--point-pairs", *pairs] if pairs else []),
                                       "--out", target])
                 log(f"{name}: training submodel {k} ({method}, "
                     f"{'-'.join(map(str, config.hidden))})")
-                train_model(data, target, method=method, margin=margin, config=config,
+                train_model(parts, target, method=method, margin=margin, config=config,
                             command=command, progress=progress, submodel=k,
                             point_pairs=pairs)
             model = load_model(target, k, robot)
@@ -224,7 +287,10 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                          *_dataset_args(recipe.train_options(k, name)),
                                          *_dataset_args({"geometry": recipe.geometry}
                                                         if suffix else {}),
-                                         "--out", data])}
+                                         "--out", data]),
+                                    **({"extra_commands": [shlex.join(c) for c in
+                                                           extra_commands]}
+                                       if extra_commands else {})}
             write_json(model.card, card_path)
             cards.setdefault(name, {})[k] = model.card
     return cards
