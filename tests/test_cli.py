@@ -90,3 +90,26 @@ def test_a_slice_without_a_boundary_is_drawn_and_said(tmp_path, capsys):
                  "--out", png]) == 0
     assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     assert "holds no learned boundary" in capsys.readouterr().out
+
+
+def test_a_dataset_is_drawn_around_the_pickup_postures_from_the_command_line(tmp_path,
+                                                                            capsys, robot):
+    import numpy as np
+
+    postures = tmp_path / "pickup.npy"
+    assert main(["pickup-postures", "--boxes", "2", "--seed", "1", "--mirror", "--out",
+                 str(postures)]) == 0
+    q = np.load(postures)
+    assert q.shape == (60, 29)  # 2 boxes x 15 iterates, and their mirror images
+    np.testing.assert_allclose(robot.mirror(q[:30]), q[30:])
+    out = tmp_path / "sm02"
+    assert main(["dataset", "--submodel", "2", "--size", "100", "--chunk-size", "100",
+                 "--around", str(postures), "--out", str(out), "--workers", "1",
+                 "--quiet"]) == 0
+    assert "100 records" in capsys.readouterr().out
+    q[5, 0] = 3.0  # torso pitch beyond its limit
+    np.save(tmp_path / "bad.npy", q)
+    assert main(["dataset", "--submodel", "2", "--size", "100", "--around",
+                 str(tmp_path / "bad.npy"), "--out", str(tmp_path / "bad")]) == 2
+    assert "anchor 5: joint torso_pitch" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # nothing was written
