@@ -6,7 +6,8 @@
 """
 
 from .config import BUCKETS, RATIOS, DatasetConfig
-from .generate import generate_dataset, load_dataset, load_datasets
+from .generate import generate_dataset
+from .load import load_dataset, load_datasets
 from .pack import pack_dataset
 from .sampler import generate_chunk
 from .store import CorruptChunk, Dataset

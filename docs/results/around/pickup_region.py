@@ -2,7 +2,8 @@
 around the plain pick-up IK's postures towards 500 other boxes (seed 2; the training
 anchors are seed 1's, the IK benchmark's boxes seed 0's), 6000 records:
 
-    sca-gym pickup-postures --boxes 500 --seed 2 --mirror --out results/pickup-test/anchors-500-s2.npy
+    sca-gym pickup-postures --boxes 500 --seed 2 --mirror \
+        --out results/pickup-test/anchors-500-s2.npy
     sca-gym dataset --submodel 2 --size 6000 --seed 6000 --quantize 8 \
         --around results/pickup-test/anchors-500-s2.npy --out results/pickup-test/sm02
 
