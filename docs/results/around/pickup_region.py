@@ -13,7 +13,7 @@ from sca_gym.learning.evaluate import evaluate_model
 from sca_gym.learning.model import load_model
 
 for folder in ("models/icub_v2_5/nn-1cm", "results/caps/nn-1cm-1m2", "results/caps/sm02-2m4",
-               "results/around/b1", "results/around/b2"):
+               "results/around/b1", "results/around/b2", "results/around/b48"):
     m = evaluate_model(load_model(folder, 2), "results/pickup-test/sm02")
     print(f"{folder:<28} accuracy {m['accuracy']:.4f}  false-free {m['false_free_rate']:.4f}"
           f"  near called free {m['by_bucket']['near']:.4f}", flush=True)
