@@ -11,3 +11,5 @@ R=docs/results/around
 .venv/bin/python $R/ls_proto.py models/icub_v2_5/nn-1cm inf 300 >> $R/ls_proto.txt
 .venv/bin/python $R/ls_proto.py results/around/set-b1 inf 300 >> $R/ls_proto.txt
 .venv/bin/python $R/pickup_region.py >> $R/pickup_region.txt
+.venv/bin/python $R/soc_proto.py models/icub_v2_5/nn-1cm 0.5 300 > $R/soc_proto.txt
+.venv/bin/python $R/soc_proto.py results/around/set-b1 0.5 300 >> $R/soc_proto.txt
