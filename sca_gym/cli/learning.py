@@ -153,12 +153,13 @@ def cmd_models(args: argparse.Namespace) -> int:
 
 def cmd_rebuild(args: argparse.Namespace) -> int:
     from ..boundary.boundary import models_folder
+    from ..ik.pickup import recipe_postures
     from ..learning.recipe import RECIPE, rebuild
 
     recipe = args.recipe or os.path.join(os.path.dirname(models_folder()), RECIPE)
     out = args.out or os.path.join(RESULTS, "models")
     cards = rebuild(recipe, out, args.data_root, args.workers, args.max_minutes,
-                    progress=not args.quiet, only=args.submodels)
+                    progress=not args.quiet, only=args.submodels, postures=recipe_postures)
     for name, by_number in cards.items():
         for k, card in by_number.items():
             m = card["metrics"]

@@ -110,3 +110,17 @@ def pickup_postures(robot: ICub, boxes: np.ndarray, iterations: int = 15,
     paths = [ik.solve(q0, pickup_tasks(robot, q0, box), path=True).path[1:, 7:]
              for box in np.asarray(boxes, dtype=float).reshape(-1, 3)]
     return np.concatenate(paths)
+
+
+def recipe_postures(robot: ICub, spec: dict) -> np.ndarray:
+    """The postures (N, 29) a recipe's extra training part is drawn around, from its
+    ``anchors`` spec ``{"pickup": {"boxes": N, "seed": S, "mirror": bool}}``: those of
+    :func:`pickup_postures` towards N boxes of seed S, with their mirror images when
+    ``mirror`` is true (what ``sca-gym pickup-postures`` writes)."""
+    unknown = set(spec) - {"pickup"}
+    if unknown or "pickup" not in spec:
+        raise ValueError(f"unknown anchors {sorted(unknown) or spec}; a recipe knows "
+                         f"'pickup' (the plain pick-up IK's postures)")
+    opts = spec["pickup"]
+    q = pickup_postures(robot, sample_boxes(int(opts["boxes"]), int(opts["seed"])))
+    return np.concatenate([q, robot.mirror(q)]) if opts.get("mirror") else q

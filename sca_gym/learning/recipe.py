@@ -124,20 +124,6 @@ def _config(number: int, options: dict, geometry: str):
     return DatasetConfig(submodel=number, geometry=geometry, **opts)
 
 
-def _anchor_postures(robot, spec: dict):
-    """The postures (N, 29) an extra part is drawn around, made as ``spec`` says."""
-    from ..ik import pickup
-
-    unknown = set(spec) - {"pickup"}
-    if unknown or "pickup" not in spec:
-        raise ValueError(f"unknown anchors {sorted(unknown) or spec}; the recipe knows "
-                         f"'pickup' (the plain pick-up IK's postures)")
-    opts = spec["pickup"]
-    q = pickup.pickup_postures(robot, pickup.sample_boxes(int(opts["boxes"]),
-                                                          int(opts["seed"])))
-    return np.concatenate([q, robot.mirror(q)]) if opts.get("mirror") else q
-
-
 def _anchor_command(spec: dict, path: str) -> list[str]:
     opts = spec["pickup"]
     return ["sca-gym", "pickup-postures", "--boxes", str(opts["boxes"]), "--seed",
@@ -145,7 +131,7 @@ def _anchor_command(spec: dict, path: str) -> list[str]:
 
 
 def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
-                workers: int, progress: bool, log) -> tuple[str, list[list[str]]]:
+                workers: int, progress: bool, log, postures) -> tuple[str, list[list[str]]]:
     """Generate (or resume) one extra training part; its folder, and the commands that
     make it by hand."""
     from ..dataset import generate_dataset
@@ -155,7 +141,11 @@ def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
     opts = {k: v for k, v in extra.items() if k not in ("folder", "anchors")}
     suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
     folder = os.path.join(data_root, extra["folder"] + suffix, f"sm{number:02d}")
-    anchors = anchor_features(robot, submodel(number), _anchor_postures(robot, extra["anchors"]))
+    if postures is None:
+        raise ValueError("this recipe draws training parts around postures (extra_of); "
+                         "rebuild needs postures=, the function that makes them "
+                         "(sca-gym rebuild passes sca_gym.ik.pickup.recipe_postures)")
+    anchors = anchor_features(robot, submodel(number), postures(robot, extra["anchors"]))
     if "spread" in opts:
         opts["spread"] = tuple(opts["spread"])
     config = _config(number, {**opts, "around": digest(anchors)}, recipe.geometry)
@@ -193,10 +183,14 @@ def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn"
 
 def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 2,
             max_minutes: float = 15.0, progress: bool = True,
-            log: Callable[[str], None] = print, only: list[int] | None = None) -> dict:
+            log: Callable[[str], None] = print, only: list[int] | None = None,
+            postures: Callable[[object, dict], np.ndarray] | None = None) -> dict:
     """Run the recipe: datasets under ``data_root``, model sets and packed test sets
     under ``out`` (``only``: for these submodels alone). Returns ``{set name:
-    {submodel: card}}``."""
+    {submodel: card}}``. ``postures(robot, spec)``: the postures (N, 29) an extra part
+    is drawn around, from its ``anchors`` spec (the IK's
+    :func:`sca_gym.ik.pickup.recipe_postures`; needed only by recipes with
+    ``extra_of``)."""
     from ..boundary.boundary import SET_FILE
     from ..dataset import generate_dataset, load_dataset, load_datasets, pack_dataset
     from ..io import write_json
@@ -228,7 +222,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             parts, commands = [folder], []
             for extra in recipe.extras(name, k):
                 part, made_by = _extra_part(recipe, robot, data_root, k, extra, workers,
-                                            progress, log)
+                                            progress, log, postures)
                 parts.append(part)
                 commands += made_by
             train_sets[name, str(k)] = (parts, load_datasets(parts).content_hash, commands)
