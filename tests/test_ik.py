@@ -188,6 +188,18 @@ def test_learned_sca_avoids_the_collisions_of_no_sca(robot, checker, boundary, s
         assert pickup.hand_error(r_learned.errors) < 0.25
 
 
+def test_the_path_holds_every_iterate_and_the_pickup_postures_are_its_joints(robot, standing):
+    ik = DifferentialIK(robot, NoCollision(), solver="daqp", damping=pickup.DAMPING)
+    box = pickup.sample_boxes(1, seed=1)
+    tasks = pickup.pickup_tasks(robot, standing, box[0])
+    result = ik.solve(standing, tasks, path=True)
+    assert result.path.shape == (result.iterations + 1, 36) and result.iterations == 15
+    np.testing.assert_array_equal(result.path[0], standing)
+    np.testing.assert_array_equal(result.path[-1], result.q)
+    assert ik.solve(standing, tasks).path is None
+    np.testing.assert_allclose(pickup.pickup_postures(robot, box), result.path[1:, 7:])
+
+
 _FORKED = {}  # what a forked child inherits
 
 
