@@ -23,7 +23,8 @@ import numpy as np
 
 from ..io import read_npz, write_npz
 from ..robot import ICub
-from ..submodels import Submodel
+from ..submodels import Submodel, submodel
+from .config import DatasetConfig
 
 ANCHORS = "anchors.npz"  #: the anchors' file in a dataset folder
 _LIMIT_SLACK = 1e-6  # rad: solver tolerances leave joints a hair outside their limits
@@ -83,3 +84,24 @@ def load_anchors(folder: str, expected: str, dim: int) -> np.ndarray:
         raise ValueError(f"{path} holds other anchors than this dataset's configuration "
                          f"(digest {expected}); move it away and rerun with --around")
     return x
+
+
+def folder_anchors(config: DatasetConfig, out: str, anchors: np.ndarray | None
+                   ) -> np.ndarray | None:
+    """The anchors a dataset folder is drawn around (None for uniform proposals): the
+    folder's own, checked against the configuration's digest, or the given ones, which a
+    folder without them keeps."""
+    if config.around is None:
+        if anchors is not None:
+            raise ValueError("anchors given for a dataset of uniform proposals; set the "
+                             "configuration's around to their digest")
+        return None
+    dim = submodel(config.submodel).dim
+    if anchors is not None:
+        anchors = np.asarray(anchors, dtype=np.float32)
+        if anchors.ndim != 2 or anchors.shape[1] != dim or digest(anchors) != config.around:
+            raise ValueError(f"the anchors given are not the configuration's ({config.around})")
+        if not os.path.exists(os.path.join(out, ANCHORS)):
+            save_anchors(out, anchors)
+            return anchors
+    return load_anchors(out, config.around, dim)

@@ -33,6 +33,7 @@ from ..mesh_checker import MeshChecker
 from ..provenance import code_version
 from ..robot import ICub
 from ..submodels import submodel
+from .anchors import folder_anchors
 from .config import BUCKETS, DatasetConfig
 from .load import load_records
 from .store import (
@@ -84,27 +85,6 @@ def _manifest(config: DatasetConfig, robot: ICub, checker_pairs: list) -> dict:
                          f"bounds",
         "chunks": config.n_chunks,
     }
-
-
-def _anchors(config: DatasetConfig, out: str, anchors: np.ndarray | None) -> np.ndarray | None:
-    """The anchors of a dataset drawn around them: the folder's own (checked against the
-    configuration's digest), or the given ones, which a folder without them keeps."""
-    from .anchors import ANCHORS, digest, load_anchors, save_anchors
-
-    if config.around is None:
-        if anchors is not None:
-            raise ValueError("anchors given for a dataset of uniform proposals; set the "
-                             "configuration's around to their digest")
-        return None
-    dim = submodel(config.submodel).dim
-    if anchors is not None:
-        anchors = np.asarray(anchors, dtype=np.float32)
-        if anchors.ndim != 2 or anchors.shape[1] != dim or digest(anchors) != config.around:
-            raise ValueError(f"the anchors given are not the configuration's ({config.around})")
-        if not os.path.exists(os.path.join(out, ANCHORS)):
-            save_anchors(out, anchors)
-            return anchors
-    return load_anchors(out, config.around, dim)
 
 
 def _prepare(config: DatasetConfig, out: str, robot: ICub) -> dict:
@@ -300,7 +280,7 @@ def _generate(config, out, workers, backend, ray_address, progress, log, anchors
         raise ValueError(f"a new dataset drawn around anchors needs them (digest "
                          f"{config.around}); pass the postures file with --around")
     manifest = _prepare(config, out, robot)
-    anchors = _anchors(config, out, anchors)
+    anchors = folder_anchors(config, out, anchors)
     done, pending = _scan(config, out, dim, manifest, log)
 
     bar = None
