@@ -151,10 +151,10 @@ def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
     config = _config(number, {**opts, "around": digest(anchors)}, recipe.geometry)
     generate_dataset(config, folder, workers=workers, progress=progress, log=log,
                      anchors=anchors)
-    postures = os.path.join(data_root, "anchors", f"{extra['folder']}.npy")
-    return folder, [_anchor_command(extra["anchors"], postures),
+    postures_file = os.path.join(data_root, "anchors", f"{extra['folder']}.npy")
+    return folder, [_anchor_command(extra["anchors"], postures_file),
                     ["sca-gym", "dataset", "--submodel", str(number), *_dataset_args(opts),
-                     "--around", postures, "--out", folder]]
+                     "--around", postures_file, "--out", folder]]
 
 
 def judges(config, margin: float) -> bool:
@@ -210,6 +210,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
     generated: set[str] = set()
+    hashes: dict[tuple[str, ...], str] = {}  # training parts: their content hash
     train_sets: dict[tuple[str, str], tuple[list[str], str, list]] = {}  # (set, k): parts,
     # their content hash, the commands of the extra parts
     for name, spec in recipe.sets.items():
@@ -225,7 +226,9 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                             progress, log, postures)
                 parts.append(part)
                 commands += made_by
-            train_sets[name, str(k)] = (parts, load_datasets(parts).content_hash, commands)
+            if tuple(parts) not in hashes:
+                hashes[tuple(parts)] = load_datasets(parts).content_hash
+            train_sets[name, str(k)] = (parts, hashes[tuple(parts)], commands)
     for k in filter(keep, recipe.tested()):
         for kind, options in recipe.tests.items():
             packed = os.path.join(tests_dir, f"sm{k:02d}-{kind}.npz")
