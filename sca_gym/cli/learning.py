@@ -60,11 +60,9 @@ def cmd_pickup_postures(args: argparse.Namespace) -> int:
 
     from ..ik import pickup
 
-    robot = robot_of(args)
     boxes = pickup.sample_boxes(args.boxes, args.seed, pickup.BOX_RANGE)
-    q = pickup.pickup_postures(robot, boxes, iterations=args.iterations)
-    if args.mirror:
-        q = np.concatenate([q, robot.mirror(q)])
+    q = pickup.pickup_postures(robot_of(args), boxes, iterations=args.iterations,
+                               mirror=args.mirror)
     out_dir = os.path.dirname(os.path.abspath(args.out))
     os.makedirs(out_dir, exist_ok=True)
     np.save(args.out, q)

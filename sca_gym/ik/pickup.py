@@ -95,10 +95,11 @@ def hand_error(errors: dict[str, float]) -> float:
 
 
 def pickup_postures(robot: ICub, boxes: np.ndarray, iterations: int = 15,
-                    damping: float = DAMPING) -> np.ndarray:
+                    damping: float = DAMPING, mirror: bool = False) -> np.ndarray:
     """Every iterate of the plain IK (no self-collision handling) from the standing
     configuration towards each box of ``boxes`` (n, 3): the joint postures (m, 29), in
-    radians, where the pick-up task takes the arms, collided ones included.
+    radians, where the pick-up task takes the arms, collided ones included; with
+    ``mirror``, followed by their mirror images (2m, 29).
 
     They are anchors for a dataset drawn where the task goes
     (:mod:`sca_gym.dataset.anchors`). The plain IK needs no network, so the anchors do
@@ -109,7 +110,8 @@ def pickup_postures(robot: ICub, boxes: np.ndarray, iterations: int = 15,
     q0 = standing_configuration(robot)
     paths = [ik.solve(q0, pickup_tasks(robot, q0, box), path=True).path[1:, 7:]
              for box in np.asarray(boxes, dtype=float).reshape(-1, 3)]
-    return np.concatenate(paths)
+    q = np.concatenate(paths)
+    return np.concatenate([q, robot.mirror(q)]) if mirror else q
 
 
 def recipe_postures(robot: ICub, spec: dict) -> np.ndarray:
@@ -122,5 +124,5 @@ def recipe_postures(robot: ICub, spec: dict) -> np.ndarray:
         raise ValueError(f"unknown anchors {sorted(unknown) or spec}; a recipe knows "
                          f"'pickup' (the plain pick-up IK's postures)")
     opts = spec["pickup"]
-    q = pickup_postures(robot, sample_boxes(int(opts["boxes"]), int(opts["seed"])))
-    return np.concatenate([q, robot.mirror(q)]) if opts.get("mirror") else q
+    return pickup_postures(robot, sample_boxes(int(opts["boxes"]), int(opts["seed"])),
+                           mirror=bool(opts.get("mirror")))
