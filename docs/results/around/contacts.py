@@ -5,21 +5,13 @@
 """
 import sys
 
-import numpy as np
+from _learned_ik import learned_ik
 
-from sca_gym import Boundary, ICub
-from sca_gym.benchmarks.ik import methods
 from sca_gym.ik import pickup
-from sca_gym.ik.solver import DifferentialIK
 from sca_gym.mesh_checker import MeshChecker
 
 folder, seed = sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 0
-robot = ICub()
-q0 = pickup.standing_configuration(robot)
-boundary = Boundary.load(folder, "1cm", robot=robot, backend="native", dtype=np.float32)
-strategy, iterations = methods(robot, boundary)["learned-15"]
-ik = DifferentialIK(robot, strategy, solver="daqp", damping=pickup.DAMPING,
-                    iterations=iterations)
+robot, boundary, ik, q0 = learned_ik(folder)
 checker = MeshChecker(robot)
 for i, box in enumerate(pickup.sample_boxes(1000, seed)):
     path = ik.solve(q0, pickup.pickup_tasks(robot, q0, box), path=True).path[:, 7:]

@@ -6,21 +6,14 @@ takes some Gamma below min(Gamma, 0) - TOL), counting final contacts.
 import sys
 
 import numpy as np
+from _learned_ik import in_contact, learned_ik
 
-from sca_gym import Boundary, ICub
-from sca_gym.benchmarks.ik import methods
 from sca_gym.ik import pickup
-from sca_gym.ik.solver import DifferentialIK
-from sca_gym.mesh_checker import MeshChecker
 
 folder = sys.argv[1]
 tol = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5
 n = int(sys.argv[3]) if len(sys.argv) > 3 else 1000
-robot = ICub()
-q0 = pickup.standing_configuration(robot)
-boundary = Boundary.load(folder, "1cm", robot=robot, backend="native", dtype=np.float32)
-strategy, _ = methods(robot, boundary)["learned-15"]
-ik = DifferentialIK(robot, strategy, solver="daqp", damping=pickup.DAMPING, iterations=1)
+robot, boundary, ik, q0 = learned_ik(folder, iterations=1)
 finals, halvings, d_err = [], 0, []
 for box in pickup.sample_boxes(n, 0):
     tasks = pickup.pickup_tasks(robot, q0, box)
@@ -38,8 +31,5 @@ for box in pickup.sample_boxes(n, 0):
         q = q_new
     finals.append(q[7:])
     d_err.append(pickup.hand_error(ik.errors(q, tasks)))
-finals = np.array(finals)
-d = MeshChecker(robot).distances(finals)
-print(folder, f"tol {tol}: finals with min d < 1 / 5 / 10 mm:",
-      *(int((d.min(axis=1) < t).sum()) for t in (1e-3, 5e-3, 1e-2)),
+print(folder, f"tol {tol}:", in_contact(robot, finals)[1],
       f"| halvings {halvings} | d {100 * np.mean(d_err):.2f} cm")

@@ -9,12 +9,10 @@ boundary instead of being halved.
 import sys
 
 import numpy as np
+from _learned_ik import in_contact, learned_ik
 
-from sca_gym import Boundary, ICub
 from sca_gym.ik import pickup
 from sca_gym.ik.collision import LearnedCollision
-from sca_gym.ik.solver import DifferentialIK
-from sca_gym.mesh_checker import MeshChecker
 
 
 class Corrected(LearnedCollision):
@@ -31,11 +29,9 @@ class Corrected(LearnedCollision):
 folder = sys.argv[1]
 tol = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5
 n = int(sys.argv[3]) if len(sys.argv) > 3 else 1000
-robot = ICub()
-q0 = pickup.standing_configuration(robot)
-boundary = Boundary.load(folder, "1cm", robot=robot, backend="native", dtype=np.float32)
-strategy = Corrected(boundary, threaded=False)
-ik = DifferentialIK(robot, strategy, solver="daqp", damping=pickup.DAMPING, iterations=1)
+robot, boundary, ik, q0 = learned_ik(
+    folder, iterations=1, strategy=lambda b: Corrected(b, threaded=False))
+strategy = ik.collision
 finals, corrections, d_err = [], 0, []
 for box in pickup.sample_boxes(n, 0):
     tasks = pickup.pickup_tasks(robot, q0, box)
@@ -55,7 +51,5 @@ for box in pickup.sample_boxes(n, 0):
         q = q_new
     finals.append(q[7:])
     d_err.append(pickup.hand_error(ik.errors(q, tasks)))
-d = MeshChecker(robot).distances(np.array(finals))
-print(folder, f"tol {tol}: finals with min d < 1 / 5 / 10 mm:",
-      *(int((d.min(axis=1) < t).sum()) for t in (1e-3, 5e-3, 1e-2)),
+print(folder, f"tol {tol}:", in_contact(robot, finals)[1],
       f"| corrections {corrections} | d {100 * np.mean(d_err):.2f} cm", flush=True)
