@@ -107,6 +107,17 @@ def test_a_dataset_is_drawn_around_the_pickup_postures_from_the_command_line(tmp
                  "--around", str(postures), "--out", str(out), "--workers", "1",
                  "--quiet"]) == 0
     assert "100 records" in capsys.readouterr().out
+    # the folder's anchors.npz draws the same dataset again; another submodel's refuses it
+    from sca_gym.dataset import load_dataset
+
+    again = tmp_path / "again"
+    assert main(["dataset", "--submodel", "2", "--size", "100", "--chunk-size", "100",
+                 "--around", str(out / "anchors.npz"), "--out", str(again), "--workers",
+                 "1", "--quiet"]) == 0
+    assert load_dataset(str(again)).content_hash == load_dataset(str(out)).content_hash
+    assert main(["dataset", "--submodel", "1", "--size", "100", "--around",
+                 str(out / "anchors.npz"), "--out", str(tmp_path / "sm01")]) == 2
+    assert "this submodel's are (N, 14) float32" in capsys.readouterr().err
     q[5, 0] = 3.0  # torso pitch beyond its limit
     np.save(tmp_path / "bad.npy", q)
     assert main(["dataset", "--submodel", "2", "--size", "100", "--around",

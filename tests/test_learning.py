@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -383,3 +384,15 @@ def test_a_recipe_trains_on_an_extra_part_drawn_around_the_pickup_postures(tmp_p
     trained = card["training"]["seconds"]
     assert main(argv) == 0  # up to date: nothing is trained again
     assert json.loads(card_path.read_text())["training"]["seconds"] == trained
+    # the same anchors kept as a file beside the recipe draw the same part: the network
+    # is up to date, and the card's one command draws the part around the file
+    (path.parent / "anchors").mkdir()
+    shutil.copy(os.path.join(part, "anchors.npz"), path.parent / "anchors" / "pickup.npz")
+    extra = recipe["sets"]["nn-1cm"]["extra_of"]["2"][0]
+    extra.update(folder="around-file", anchors={"file": "anchors/pickup.npz"})
+    path.write_text(json.dumps(recipe))
+    assert main(argv) == 0
+    card = json.loads(card_path.read_text())
+    assert card["training"]["seconds"] == trained
+    assert load_dataset(str(data / "around-file" / "sm02")).content_hash == load_dataset(
+        part).content_hash

@@ -17,9 +17,11 @@ def _anchors(args: argparse.Namespace):
         return None
     import numpy as np
 
-    from ..dataset.anchors import anchor_features
+    from ..dataset.anchors import anchor_features, read_anchor_file
     from ..submodels import submodel
 
+    if args.around.endswith(".npz"):  # another dataset's anchors, as it keeps them
+        return read_anchor_file(args.around, submodel(args.submodel).dim)
     try:
         postures = np.load(args.around, allow_pickle=False)
     except (OSError, ValueError) as exc:
@@ -28,7 +30,8 @@ def _anchors(args: argparse.Namespace):
                          f"numpy.save") from exc
     if not isinstance(postures, np.ndarray):
         raise ValueError(f"--around {args.around}: an .npz archive; give an .npy file of "
-                         f"one (N, 29) array of postures in radians")
+                         f"one (N, 29) array of postures in radians, or a dataset's "
+                         f"anchors file named .npz")
     return anchor_features(robot_of(args), submodel(args.submodel), postures)
 
 
@@ -274,7 +277,8 @@ def register(sub) -> None:
                         "limits (the joint box's corners, where saturating policies go)")
     p.add_argument("--around", metavar="POSTURES.npy",
                    help="draw the proposals around these postures (N, 29) in radians "
-                        "instead of uniformly: where a task goes (sca-gym pickup-postures)")
+                        "instead of uniformly: where a task goes (sca-gym pickup-postures); "
+                        "or around the anchors.npz of another dataset of the submodel")
     p.add_argument("--spread", type=float, nargs=2, default=(0.01, 0.1),
                    metavar=("LOW", "HIGH"), help="with --around: range of the log-uniform "
                    "noise scale around a posture, as a share of each joint's range")

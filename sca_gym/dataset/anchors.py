@@ -68,6 +68,25 @@ def save_anchors(folder: str, features: np.ndarray) -> None:
               features=np.asarray(features, dtype=np.float32))
 
 
+def read_anchor_file(path: str, dim: int) -> np.ndarray:
+    """The anchor features (N, dim) float32 of an anchors file: a dataset folder's
+    ``anchors.npz`` (or a copy of one), for a submodel with ``dim`` features. A dataset
+    drawn around them matches that folder's, digest for digest."""
+    try:
+        x = read_npz(path)["features"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"{path} is not a readable anchors file ({exc}): it must be the "
+                         f"{ANCHORS} of a dataset folder drawn around postures") from exc
+    if x.dtype != np.float32 or x.ndim != 2 or len(x) == 0 or x.shape[1] != dim:
+        raise ValueError(f"{path} holds anchors of shape {x.shape} ({x.dtype}); this "
+                         f"submodel's are (N, {dim}) float32: use the anchors of a dataset "
+                         f"of the same submodel")
+    if not (np.isfinite(x).all() and x.min() >= 0.0 and x.max() <= 1.0):
+        raise ValueError(f"{path}: anchor features must be finite and in [0, 1] (a share "
+                         f"of each joint's range)")
+    return x
+
+
 def load_anchors(folder: str, expected: str, dim: int) -> np.ndarray:
     """The anchors of a dataset folder, checked against the configuration's digest."""
     path = os.path.join(folder, ANCHORS)

@@ -7,7 +7,8 @@ Each strategy turns the current posture into :class:`CollisionTerms`: hard rows
 * :class:`NoCollision`: nothing (the paper's "No SCA").
 * :class:`LearnedCollision`: one row per submodel from the learned boundary,
   ``-grad Gamma_i(q) . dq <= ln(Gamma_i(q) + 1)`` (:func:`sca_gym.constraints.collision_rows`;
-  the base columns are 0: self-collision does not depend on the base).
+  the base columns are 0: self-collision does not depend on the base), and a check of
+  each step against Gamma at the posture it reaches (:meth:`LearnedCollision.correct`).
 * :class:`RepulsionCollision`: the paper's Jacobian baseline, eq. (7). For each submodel
   the closest points p1, p2 between its two link groups (FCL on the links' convex hulls),
   ``v = (p1 - p2) / |p1 - p2|``, and the soft task ``(J_p1 - J_p2) dq = s v + sigma``
@@ -16,6 +17,7 @@ Each strategy turns the current posture into :class:`CollisionTerms`: hard rows
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -68,6 +70,14 @@ class CollisionStrategy:
     def terms(self, ik: KinematicView, joints: np.ndarray) -> CollisionTerms:
         raise NotImplementedError  # pragma: no cover - interface
 
+    def correct(self, joints: np.ndarray, trial: np.ndarray, round_: int
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+        """After the step from ``joints`` to ``trial`` (29,) was solved: hard rows
+        ``(C, d)`` to add to this iteration's before it solves the step again (round
+        ``round_`` = 0, 1, ...; all the rows of this step so far), or None: the step
+        stands. None by default."""
+        return None
+
 
 class NoCollision(CollisionStrategy):
     """No self-collision handling."""
@@ -79,7 +89,23 @@ class NoCollision(CollisionStrategy):
 
 
 class LearnedCollision(CollisionStrategy):
-    """The learned rows of eq. (6), one per submodel.
+    """The learned rows of eq. (6), one per submodel, with each step checked.
+
+    The row of submodel i at q promises, to first order, Gamma_i(q + dq) >= L_i =
+    min(Gamma_i(q) - d_i, m) (d_i its right-hand side, m the margin: the barrier's
+    level, or climbing out by at least 1 from inside). A trained Gamma is flat far from
+    the boundary and steep near it, so a step can break that promise by a lot: from 6 cm
+    to contact in one step, or from 8 mm deeper to contact (the pick-up benchmark with
+    an accurate network of submodel 2). So after each step to q1 the IK reads Gamma at
+    q1, and where Gamma_i(q1) < L_i - ``tolerance`` it adds the row linearised there,
+
+    .. math::
+
+        \\Gamma_i(q_1) + \\nabla\\Gamma_i(q_1)^T (\\Delta q' - \\Delta q) \\ge L_i,
+
+    and solves the step again from q (at most ``trial_rows`` times). The step keeps its
+    length along the boundary, where halving it or tightening the row at q (with the
+    gradient that misled it) stalls the hands.
 
     Args:
         boundary: the learned Gamma; default the shipped 1 cm models on the compiled
@@ -90,18 +116,32 @@ class LearnedCollision(CollisionStrategy):
             :func:`sca_gym.boundary.native.rows`) while the IK linearises its tasks,
             which do not depend on them; default: where the process may run on two or
             more cores. The rows are the same either way.
+        trial_rows: how many times a step may be solved again with rows at its trial
+            posture (0: the paper's rows only, no check).
+        tolerance: how far below its promise L_i a Gamma_i may fall before that.
     """
 
     name = "learned"
 
     def __init__(self, boundary: Boundary | None = None, margin: float = 0.0,
-                 floor: float = FLOOR, threaded: bool | None = None) -> None:
+                 floor: float = FLOOR, threaded: bool | None = None,
+                 trial_rows: int = 3, tolerance: float = 0.5) -> None:
         self.boundary = boundary or Boundary.load(backend="native", dtype=np.float32)
         self.margin = check_number("margin", margin)
         self.floor = check_number("floor", floor)
         self.threaded = native.cores() >= 2 if threaded is None else bool(threaded)
+        if isinstance(trial_rows, bool) or not isinstance(trial_rows, int | np.integer) \
+                or trial_rows < 0:
+            raise ValueError(f"trial_rows must be a whole number >= 0, got {trial_rows!r}")
+        self.trial_rows = int(trial_rows)
+        self.tolerance = check_number("tolerance", tolerance, positive=True)
+        self.corrections = 0  #: steps solved again, over this strategy's life
         self._rows = None  # Gamma's rows for the IK's velocity columns, made once
         self._nv = -1  # the IK velocity size they were made for
+        self._all = tuple(range(1, 11))
+        self._exp_floor = math.exp(self.floor)
+        self._last = (None, None)  # the last trial posture checked and its Gamma
+        self._step = None  # this step's promise L and the rows added so far
 
     def _setup(self, ik, joints) -> None:
         # Velocity columns: the base's are zero (-1), then the 29 joints.
@@ -121,6 +161,37 @@ class LearnedCollision(CollisionStrategy):
             return CollisionTerms(*self._rows(joints))
         except ValueError as exc:
             raise ValueError(f"the IK's joints: {exc}") from None
+
+    def _gamma(self, joints: np.ndarray, grad: bool = False):
+        # the IK has checked the joints (finite, within limits)
+        return self.boundary.gamma_of(joints.astype(self.boundary.dtype), self._all,
+                                      grad=grad, check=False)
+
+    def correct(self, joints, trial, round_):
+        if round_ >= self.trial_rows or self._rows is None:
+            return None
+        if round_ == 0:  # a new step from q = joints: its rows' promise, less the tolerance
+            last, g0 = self._last
+            if last is None or not (last == joints).all():
+                g0 = self._gamma(joints)
+            d0 = np.log(np.maximum(g0 - self.margin + 1.0, self._exp_floor))
+            self._step = (np.minimum(g0 - d0, self.margin), None)
+        promised, added = self._step
+        g1 = self._gamma(trial)
+        self._last = (trial.copy(), g1)
+        bad = np.flatnonzero(g1 < promised - self.tolerance)
+        if not len(bad):
+            return None
+        g1, grad1 = self._gamma(trial, grad=True)
+        cols = self._rows.columns
+        rows = np.zeros((len(bad), self._nv))
+        rows[:, cols >= 0] = -grad1[bad][:, cols[cols >= 0]]
+        rhs = g1[bad] - grad1[bad] @ (trial - joints) - promised[bad]
+        if added is not None:
+            rows, rhs = np.vstack([added[0], rows]), np.concatenate([added[1], rhs])
+        self._step = (promised, (rows, rhs))
+        self.corrections += 1
+        return rows, rhs.astype(float)
 
 
 class RepulsionCollision(CollisionStrategy):

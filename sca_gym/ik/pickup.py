@@ -122,7 +122,8 @@ def recipe_postures(robot: ICub, spec: dict) -> np.ndarray:
     unknown = set(spec) - {"pickup"}
     if unknown or "pickup" not in spec:
         raise ValueError(f"unknown anchors {sorted(unknown) or spec}; a recipe knows "
-                         f"'pickup' (the plain pick-up IK's postures)")
+                         f"'pickup' (the plain pick-up IK's postures) and 'file' (anchors "
+                         f"kept as data)")
     opts = spec["pickup"]
     return pickup_postures(robot, sample_boxes(int(opts["boxes"]), int(opts["seed"])),
                            mirror=bool(opts.get("mirror")))

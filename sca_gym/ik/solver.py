@@ -16,7 +16,9 @@ then sets q <- q (+) dq. The soft tasks' slack form of the paper
 which is the same problem with 35 instead of 35 + #rows variables; hard tasks
 (weight :data:`~sca_gym.ik.tasks.HARD`) are the equalities ``J_h dq = e_h``. The
 collision strategy (:mod:`sca_gym.ik.collision`) adds the rows ``C dq <= d`` (learned)
-or soft repulsion rows (Jacobian baseline).
+or soft repulsion rows (Jacobian baseline), and may check each step at the posture it
+reaches (:meth:`~sca_gym.ik.collision.CollisionStrategy.correct`): rows it adds there
+join ``C dq <= d`` and the same step is solved again, from the same q.
 
 A QP that fails or is infeasible is never applied: the iteration keeps q (dq = 0),
 stops, and the result lists the failure.
@@ -235,6 +237,19 @@ class DifferentialIK:
         finally:
             self._busy.release()
 
+    def _step(self, qf: np.ndarray, res) -> np.ndarray | None:
+        """The configuration (36,) one QP step ``res`` reaches from ``qf``; None when
+        the QP failed."""
+        if not res.ok:
+            return None
+        self._v_full[self._iv] = res.x
+        q_new = pin.integrate(self.model, qf, self._v_full)[self._iq]
+        # Solver tolerances leave joints a hair outside their limits (two ufuncs:
+        # np.clip's Python wrapper costs more than the clipping).
+        joints = q_new[7:]
+        np.minimum(np.maximum(joints, self._lower, out=joints), self._upper, out=joints)
+        return q_new
+
     def _solve(self, q0: object, tasks: Sequence[Task], path: bool = False) -> IKResult:
         q = self.check_configuration(q0)
         iterates = [q.copy()] if path else None
@@ -264,16 +279,20 @@ class DifferentialIK:
                 self._upper, self.max_step, lower, upper)
             res = self.solver.solve(H, g, A_eq, b_eq, terms.C, terms.d, lower, upper,
                                     context=None if it else "first")
-            if not res.ok:
+            q_new = self._step(qf, res)
+            # the strategy checks the step at the posture it reaches and may add rows
+            round_ = 0
+            while q_new is not None and (
+                    extra := self.collision.correct(joints, q_new[7:], round_)) is not None:
+                res = self.solver.solve(H, g, A_eq, b_eq, np.vstack([terms.C, extra[0]]),
+                                        np.concatenate([terms.d, extra[1]]), lower, upper,
+                                        context="corrected")
+                q_new = self._step(qf, res)
+                round_ += 1
+            if q_new is None:
                 failures.append((it, res.status))
                 break
             dq = res.x
-            self._v_full[self._iv] = dq
-            q_new = pin.integrate(self.model, qf, self._v_full)[self._iq]
-            # Solver tolerances leave joints a hair outside their limits (two ufuncs:
-            # np.clip's Python wrapper costs more than the clipping).
-            joints = q_new[7:]
-            np.minimum(np.maximum(joints, self._lower, out=joints), self._upper, out=joints)
             q = q_new
             done += 1
             if iterates is not None:

@@ -41,6 +41,7 @@ class Recipe:
     sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
     geometry: str = "exact"
     torch_threads: int | None = None  #: CPU threads torch trains with (None: torch's)
+    root: str = ""  #: the recipe's folder: an extra part's anchors ``file`` is under it
 
     @classmethod
     def read(cls, path: str) -> Recipe:
@@ -53,7 +54,7 @@ class Recipe:
         if missing:
             raise ValueError(f"{path}: the recipe lacks {sorted(missing)}")
         return cls(raw["train"], raw["tests"], raw["sets"], raw.get("geometry", "exact"),
-                   raw.get("torch_threads"))
+                   raw.get("torch_threads"), os.path.dirname(os.path.abspath(path)))
 
     def train_options(self, number: int, name: str | None = None) -> dict:
         """Dataset options of submodel ``number``'s training set (in set ``name``)."""
@@ -78,8 +79,10 @@ class Recipe:
 
     def extras(self, name: str, number: int) -> list[dict]:
         """The extra training parts of set ``name``'s network of ``number``: dataset
-        options each, with ``folder`` and ``anchors`` (how the postures they are drawn
-        around are made: ``{"pickup": {"boxes": N, "seed": S, "mirror": bool}}``)."""
+        options each, with ``folder`` and ``anchors``: how the postures they are drawn
+        around are made, ``{"pickup": {"boxes": N, "seed": S, "mirror": bool}}``, or
+        ``{"file": PATH}``, anchors kept as data (a dataset's ``anchors.npz``, PATH under
+        the recipe's folder)."""
         return [dict(e) for e in self.sets[name].get("extra_of", {}).get(str(number), [])]
 
     def hidden(self, name: str, number: int) -> tuple[int, ...]:
@@ -135,26 +138,33 @@ def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
     """Generate (or resume) one extra training part; its folder, and the commands that
     make it by hand."""
     from ..dataset import generate_dataset
-    from ..dataset.anchors import anchor_features, digest
+    from ..dataset.anchors import anchor_features, digest, read_anchor_file
     from ..submodels import submodel
 
     opts = {k: v for k, v in extra.items() if k not in ("folder", "anchors")}
     suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
     folder = os.path.join(data_root, extra["folder"] + suffix, f"sm{number:02d}")
-    if postures is None:
-        raise ValueError("this recipe draws training parts around postures (extra_of); "
-                         "rebuild needs postures=, the function that makes them "
-                         "(sca-gym rebuild passes sca_gym.ik.pickup.recipe_postures)")
-    anchors = anchor_features(robot, submodel(number), postures(robot, extra["anchors"]))
+    spec = extra["anchors"]
+    if "file" in spec:  # anchors kept as data beside the recipe
+        anchors_file = os.path.join(recipe.root, spec["file"])
+        anchors = read_anchor_file(anchors_file, submodel(number).dim)
+        commands = []
+    else:
+        if postures is None:
+            raise ValueError("this recipe draws training parts around postures (extra_of); "
+                             "rebuild needs postures=, the function that makes them "
+                             "(sca-gym rebuild passes sca_gym.ik.pickup.recipe_postures)")
+        anchors = anchor_features(robot, submodel(number), postures(robot, spec))
+        anchors_file = os.path.join(data_root, "anchors", f"{extra['folder']}.npy")
+        commands = [_anchor_command(spec, anchors_file)]
     if "spread" in opts:
         opts["spread"] = tuple(opts["spread"])
     config = _config(number, {**opts, "around": digest(anchors)}, recipe.geometry)
     generate_dataset(config, folder, workers=workers, progress=progress, log=log,
                      anchors=anchors)
-    postures_file = os.path.join(data_root, "anchors", f"{extra['folder']}.npy")
-    return folder, [_anchor_command(extra["anchors"], postures_file),
-                    ["sca-gym", "dataset", "--submodel", str(number), *_dataset_args(opts),
-                     "--around", postures_file, "--out", folder]]
+    return folder, [*commands, ["sca-gym", "dataset", "--submodel", str(number),
+                                *_dataset_args(opts), "--around", anchors_file, "--out",
+                                folder]]
 
 
 def judges(config, margin: float) -> bool:
