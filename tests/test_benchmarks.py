@@ -73,7 +73,8 @@ def test_bench_ik_reports_table_iii_with_pictures(tmp_path, capsys):
                  "--out", str(out), "--plot", str(tmp_path / "ik.png"),
                  "--pictures", str(tmp_path / "pics")]) == 0
     report = json.loads(out.read_text())
-    assert set(report["methods"]) == {"none-15", "learned-15", "jacobian-15", "jacobian-30"}
+    assert set(report["methods"]) == {"none-15", "learned-15", "learned-15-rows",
+                                      "jacobian-15", "jacobian-30"}
     assert report["damping"] == 0.02
     for row in report["methods"].values():
         assert set(row["median_ms"]) == {"daqp", "osqp", "proxsuite"}

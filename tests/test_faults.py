@@ -129,6 +129,15 @@ def test_compiled_callers_get_an_error_status_for_an_edited_index(fast):
 
 
 # -- 3. NaN switches nothing off ---------------------------------------------------------
+def test_the_learned_step_check_takes_whole_rounds_and_a_positive_tolerance(fast):
+    for bad in (-1, 1.5, True, "3"):
+        with pytest.raises(ValueError, match="trial_rows must be a whole number >= 0"):
+            LearnedCollision(fast, trial_rows=bad)
+    for bad in (0.0, -0.5):
+        with pytest.raises(ValueError, match="tolerance must be"):
+            LearnedCollision(fast, tolerance=bad)
+
+
 def test_nan_and_inf_parameters_are_refused(robot, fast):
     env = gym.make("sca_gym/ICubReach-v0")
     for bad in (float("nan"), float("inf")):
@@ -138,6 +147,8 @@ def test_nan_and_inf_parameters_are_refused(robot, fast):
             LearnedCollision(fast, margin=bad)
         with pytest.raises(ValueError, match="floor must be a finite number"):
             LearnedCollision(fast, floor=bad)
+        with pytest.raises(ValueError, match="tolerance must be"):
+            LearnedCollision(fast, tolerance=bad)
         with pytest.raises(ValueError, match="max_step must be"):
             DifferentialIK(robot, max_step=bad)
         arms = JointSpaceProblem(robot, "arms")

@@ -188,6 +188,40 @@ def test_learned_sca_avoids_the_collisions_of_no_sca(robot, checker, boundary, s
         assert pickup.hand_error(r_learned.errors) < 0.25
 
 
+def _promise_broken(boundary, path, tolerance):
+    """Steps of ``path`` (iterations + 1, 36) after which some Gamma_i fell below its
+    row's first-order promise L_i = min(Gamma_i - d_i, 0) by more than ``tolerance``."""
+    g = boundary.gamma(path[:, 7:]).astype(float)
+    d = np.log(np.maximum(g[:-1] + 1.0, np.exp(-1.0)))  # eq. (6)'s right-hand side
+    return int((g[1:] < np.minimum(g[:-1] - d, 0.0) - tolerance).any(axis=1).sum())
+
+
+def test_checked_steps_keep_their_rows_promise_and_the_arm_off_the_leg(robot, checker,
+                                                                       boundary, standing):
+    """Boxes 50 and 89 of the benchmark: with the rows of eq. (6) alone, steps fall far
+    below what their rows promised (a trained Gamma is flat far from the boundary and
+    steep near it) and the left arm ends on the leg. With each step checked at the
+    posture it reaches (the default), no step breaks its promise by more than the
+    tolerance, the arm ends clear of the leg and the hands come within 1 cm as close."""
+    boxes = pickup.sample_boxes(90, seed=0)[[50, 89]]
+    rows_only = DifferentialIK(robot, LearnedCollision(boundary, trial_rows=0),
+                               solver="daqp", damping=pickup.DAMPING)
+    strategy = LearnedCollision(boundary)
+    checked = DifferentialIK(robot, strategy, solver="daqp", damping=pickup.DAMPING)
+    assert strategy.trial_rows == 3 and strategy.tolerance == 0.5
+    for box in boxes:
+        tasks = pickup.pickup_tasks(robot, standing, box)
+        before, after = rows_only.solve(standing, tasks, True), checked.solve(standing, tasks,
+                                                                              True)
+        assert before.ok and after.ok and after.iterations == 15
+        assert _promise_broken(boundary, before.path, 0.5) >= 2
+        assert _promise_broken(boundary, after.path, 0.5) == 0
+        assert checker.in_collision(before.joints, CONTACT)
+        assert not checker.in_collision(after.joints, CONTACT)
+        assert pickup.hand_error(after.errors) < pickup.hand_error(before.errors) + 0.01
+    assert strategy.corrections > 0
+
+
 def test_the_path_holds_every_iterate_and_the_pickup_postures_are_its_joints(robot, standing):
     ik = DifferentialIK(robot, NoCollision(), solver="daqp", damping=pickup.DAMPING)
     box = pickup.sample_boxes(1, seed=1)

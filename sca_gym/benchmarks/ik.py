@@ -4,7 +4,9 @@ For each of ``trials`` boxes (seeded, :func:`sca_gym.ik.pickup.sample_boxes`) ev
 method solves the IK from the same standing configuration:
 
 * ``none-15``: no self-collision avoidance, 15 iterations;
-* ``learned-15``: the learned rows of eq. (6) (shipped Gamma), 15 iterations;
+* ``learned-15``: the learned rows of eq. (6) (shipped Gamma), each step checked at the
+  posture it reaches (:class:`~sca_gym.ik.LearnedCollision`'s default), 15 iterations;
+* ``learned-15-rows``: the rows of eq. (6) alone, as in the paper (no check);
 * ``jacobian-15`` / ``jacobian-30``: the repulsion baseline of eq. (7), 15 / 30 it.
 
 and the final posture is checked by the exact :class:`MeshChecker` over all checked
@@ -37,15 +39,18 @@ from .timing import emit
 
 CONTACT = 1e-6  # m: FCL reports 0 for touching or interpenetrating meshes
 PAPER = {"none-15": (63.26, 6.56, 3.41), "learned-15": (4.86, 5.78, 3.61),
-         "jacobian-15": (14.52, 7.68, 15.02), "jacobian-30": (7.74, 5.69, 29.14)}
+         "learned-15-rows": (4.86, 5.78, 3.61), "jacobian-15": (14.52, 7.68, 15.02),
+         "jacobian-30": (7.74, 5.69, 29.14)}
 
 
 def methods(robot: ICub, boundary: Boundary, margin: float = 0.0) -> dict:
     """Method name -> (collision strategy, iterations)."""
     learned = LearnedCollision(boundary, margin=margin)
+    rows_only = LearnedCollision(boundary, margin=margin, trial_rows=0)
     repulsion = RepulsionCollision(robot)
     return {"none-15": (NoCollision(), 15), "learned-15": (learned, 15),
-            "jacobian-15": (repulsion, 15), "jacobian-30": (repulsion, 30)}
+            "learned-15-rows": (rows_only, 15), "jacobian-15": (repulsion, 15),
+            "jacobian-30": (repulsion, 30)}
 
 
 def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
@@ -130,12 +135,12 @@ def print_table(report: dict) -> None:
     print(f"\nPick-up IK benchmark, {report['trials']} boxes (seed {report['seed']}); "
           f"collision = exact mesh contact; times: median per IK call [ms]")
     warm = f"{report['default_solver']} warm"
-    head = f"{'method':<13}{'r_c [%]':>9}{'d [cm]':>8}" + "".join(
+    head = f"{'method':<16}{'r_c [%]':>9}{'d [cm]':>8}" + "".join(
         f"{s + ' ms':>13}" for s in solvers) + f"{warm:>13}{'QP fails':>12}   " \
         "paper (r_c, d, ms)"
     print(head)
     for m, row in report["methods"].items():
-        print(f"{m:<13}{row['r_c'] * 100:>9.2f}{row['d_cm']:>8.2f}"
+        print(f"{m:<16}{row['r_c'] * 100:>9.2f}{row['d_cm']:>8.2f}"
               + "".join(f"{row['median_ms'][s]:>13.3f}" for s in solvers)
               + f"{row['median_ms_warm']:>13.3f}"
               + f"{'/'.join(str(v) for v in row['qp_failures'].values()):>12}   "

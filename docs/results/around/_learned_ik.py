@@ -15,7 +15,7 @@ def learned_ik(folder, iterations=None, strategy=None):
     strategy; ``iterations``: another count)."""
     robot = ICub()
     boundary = Boundary.load(folder, "1cm", robot=robot, backend="native", dtype=np.float32)
-    default, its = methods(robot, boundary)["learned-15"]
+    default, its = methods(robot, boundary)["learned-15-rows"]
     ik = DifferentialIK(robot, default if strategy is None else strategy(boundary),
                         solver="daqp", damping=pickup.DAMPING, iterations=iterations or its)
     return robot, boundary, ik, pickup.standing_configuration(robot)

@@ -30,7 +30,7 @@ folder = sys.argv[1]
 tol = float(sys.argv[2]) if len(sys.argv) > 2 else 0.5
 n = int(sys.argv[3]) if len(sys.argv) > 3 else 1000
 robot, boundary, ik, q0 = learned_ik(
-    folder, iterations=1, strategy=lambda b: Corrected(b, threaded=False))
+    folder, iterations=1, strategy=lambda b: Corrected(b, threaded=False, trial_rows=0))
 strategy = ik.collision
 finals, corrections, d_err = [], 0, []
 for box in pickup.sample_boxes(n, 0):
