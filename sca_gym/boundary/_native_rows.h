@@ -421,12 +421,27 @@ static PyObject *rows_min_gamma(RowsObject *r, void *closure) {
     return PyFloat_FromDouble(r->min_gamma);
 }
 
+static PyObject *rows_gamma(RowsObject *r, void *closure) {
+    (void)closure;
+    npy_intp shape[1] = {(npy_intp)r->K};
+    PyArrayObject *g = (PyArrayObject *)PyArray_SimpleNew(1, shape, NPY_FLOAT64);
+    if (g == NULL) return NULL;
+    double *out = (double *)PyArray_DATA(g);
+    for (int64_t i = 0; i < r->K; i++)
+        out[i] = isnan(r->min_gamma) ? NAN
+                 : r->type == NPY_FLOAT32 ? (double)((float *)r->gamma)[i]
+                                          : ((double *)r->gamma)[i];
+    return (PyObject *)g;
+}
+
 static PyGetSetDef rows_getset[] = {
     {"threaded", (getter)rows_threaded, NULL, "whether jobs run on the worker thread", NULL},
     {"worker_jobs", (getter)rows_worker_jobs, NULL,
      "how many started jobs the worker thread computed", NULL},
     {"min_gamma", (getter)rows_min_gamma, NULL,
      "the smallest Gamma of the posture the last rows() returned (NaN before any)", NULL},
+    {"gamma", (getter)rows_gamma, NULL,
+     "Gamma (K,) float64 of the posture the last rows() returned (NaN before any)", NULL},
     {NULL, NULL, NULL, NULL, NULL}};
 
 static PyTypeObject RowsType = {

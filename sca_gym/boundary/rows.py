@@ -47,7 +47,7 @@ class GammaRows:
 
     Call it with q (29,) radians, finite; the caller validates the shape (the
     hot loops that use it do so once). Returns ``(C (10, n), d (10,))``, float64.
-    :attr:`min_gamma` is the smallest Gamma of that posture.
+    :attr:`min_gamma` is the smallest Gamma of that posture, :attr:`gamma` all ten.
     """
 
     def __init__(self, packed: tuple[np.ndarray, np.ndarray] | None,
@@ -64,6 +64,7 @@ class GammaRows:
         self.margin = check_number("margin", margin)
         self.floor = check_number("floor", floor)
         self.min_gamma = math.nan
+        self._gamma = np.full(0, math.nan)
         self._exp_floor = math.exp(self.floor)
         self._native = None if packed is None else native.rows(
             *packed, self.columns, self.margin, self._exp_floor, bool(threaded))
@@ -91,6 +92,11 @@ class GammaRows:
         """How many :meth:`start` ed postures the worker thread evaluated (0 unthreaded)."""
         return 0 if self._native is None else self._native.worker_jobs
 
+    @property
+    def gamma(self) -> np.ndarray:
+        """Gamma (10,) float64 of the posture the last call returned rows for."""
+        return self._native.gamma if self._native is not None else self._gamma.copy()
+
     def start(self, q: np.ndarray) -> None:
         """Begin evaluating q (on the worker thread when threaded); the next call with
         the same q returns its rows. A no-op on the other kernels."""
@@ -113,4 +119,5 @@ class GammaRows:
                 raise ValueError("q contains NaN or inf")
             C, d = collision_rows(gamma, grad, self.floor, self.margin, self.columns)
         self.min_gamma = float(gamma.min())
+        self._gamma = np.asarray(gamma, dtype=np.float64)
         return C, d

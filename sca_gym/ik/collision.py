@@ -138,60 +138,70 @@ class LearnedCollision(CollisionStrategy):
         self.corrections = 0  #: steps solved again, over this strategy's life
         self._rows = None  # Gamma's rows for the IK's velocity columns, made once
         self._nv = -1  # the IK velocity size they were made for
-        self._all = tuple(range(1, 11))
         self._exp_floor = math.exp(self.floor)
-        self._last = (None, None)  # the last trial posture checked and its Gamma
-        self._step = None  # this step's promise L and the rows added so far
+        self._here = None  # Gamma at the IK's current posture
+        self._last = None  # the last trial posture checked: (joints, C, d, Gamma) there
+        self._step = None  # this step's promise L less the tolerance, the rows added so far
 
     def _setup(self, ik, joints) -> None:
         # Velocity columns: the base's are zero (-1), then the 29 joints.
         columns = np.concatenate([np.full(ik.nv - len(joints), -1), np.arange(len(joints))])
         self._rows = self.boundary.rows(columns, self.margin, self.floor, self.threaded)
+        self._moved = self._rows.columns >= 0  # the columns that are joints' steps
         self._nv = ik.nv
+        self._last = None
 
     def prepare(self, ik, joints):
         if self._nv != ik.nv:
             self._setup(ik, joints)
-        self._rows.start(joints)  # on the native worker thread, while the tasks linearise
+        if not self._reached(joints):
+            self._rows.start(joints)  # on the native worker thread, while the tasks linearise
+
+    def _reached(self, joints: np.ndarray) -> bool:
+        # whether joints is the posture the last check reached: its rows are kept
+        return self._last is not None and bool((self._last[0] == joints).all())
 
     def terms(self, ik, joints):
         if self._nv != ik.nv:
             self._setup(ik, joints)
+        if self._reached(joints):
+            _, C, d, self._here = self._last
+            return CollisionTerms(C, d)
         try:
-            return CollisionTerms(*self._rows(joints))
+            C, d = self._rows(joints)
         except ValueError as exc:
             raise ValueError(f"the IK's joints: {exc}") from None
-
-    def _gamma(self, joints: np.ndarray, grad: bool = False):
-        # the IK has checked the joints (finite, within limits)
-        return self.boundary.gamma_of(joints.astype(self.boundary.dtype), self._all,
-                                      grad=grad, check=False)
+        if self.trial_rows:
+            self._here = self._rows.gamma
+        return CollisionTerms(C, d)
 
     def correct(self, joints, trial, round_):
         if round_ >= self.trial_rows or self._rows is None:
             return None
         if round_ == 0:  # a new step from q = joints: its rows' promise, less the tolerance
-            last, g0 = self._last
-            if last is None or not (last == joints).all():
-                g0 = self._gamma(joints)
+            g0 = self._here
             d0 = np.log(np.maximum(g0 - self.margin + 1.0, self._exp_floor))
-            self._step = (np.minimum(g0 - d0, self.margin), None)
-        promised, added = self._step
-        g1 = self._gamma(trial)
-        self._last = (trial.copy(), g1)
-        bad = np.flatnonzero(g1 < promised - self.tolerance)
-        if not len(bad):
+            self._step = (np.minimum(g0 - d0, self.margin) - self.tolerance, None)
+        floor, added = self._step
+        # the rows at the trial posture: the next iteration's if the step stands (the IK
+        # has clipped it to the limits; it is finite as q and the step are)
+        C1, d1 = self._rows(trial)
+        g1 = self._rows.gamma
+        self._last = (trial.copy(), C1, d1, g1)
+        bad = g1 < floor
+        if not bad.any():  # the common case: the step kept its promise
             return None
-        g1, grad1 = self._gamma(trial, grad=True)
-        cols = self._rows.columns
-        rows = np.zeros((len(bad), self._nv))
-        rows[:, cols >= 0] = -grad1[bad][:, cols[cols >= 0]]
-        rhs = g1[bad] - grad1[bad] @ (trial - joints) - promised[bad]
+        bad = np.flatnonzero(bad)
+        step = np.zeros(self._nv)  # dq in the IK's velocity columns
+        step[self._moved] = (trial - joints)[self._rows.columns[self._moved]]
+        # C1 = -grad Gamma(q1): Gamma_i(q1) - C1_i (dq' - dq) >= L_i = floor_i + tolerance
+        rows = C1[bad]
+        rhs = g1[bad] + rows @ step - floor[bad] - self.tolerance
         if added is not None:
             rows, rhs = np.vstack([added[0], rows]), np.concatenate([added[1], rhs])
-        self._step = (promised, (rows, rhs))
+        self._step = (floor, (rows, rhs))
         self.corrections += 1
-        return rows, rhs.astype(float)
+        return rows, rhs
 
 
 class RepulsionCollision(CollisionStrategy):
