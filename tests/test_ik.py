@@ -198,12 +198,12 @@ def _promise_broken(boundary, path, tolerance):
 
 def test_checked_steps_keep_their_rows_promise_and_the_arm_off_the_leg(robot, checker,
                                                                        boundary, standing):
-    """Boxes 50 and 89 of the benchmark: with the rows of eq. (6) alone, steps fall far
+    """Boxes 336 and 600 of the benchmark: with the rows of eq. (6) alone, steps fall far
     below what their rows promised (a trained Gamma is flat far from the boundary and
     steep near it) and the left arm ends on the leg. With each step checked at the
     posture it reaches (the default), no step breaks its promise by more than the
     tolerance, the arm ends clear of the leg and the hands come within 1 cm as close."""
-    boxes = pickup.sample_boxes(90, seed=0)[[50, 89]]
+    boxes = pickup.sample_boxes(601, seed=0)[[336, 600]]
     rows_only = DifferentialIK(robot, LearnedCollision(boundary, trial_rows=0),
                                solver="daqp", damping=pickup.DAMPING)
     strategy = LearnedCollision(boundary)

@@ -1,9 +1,9 @@
 """One-off prototype: the learned pick-up IK that checks each step and, where some
 Gamma_i fell short of what its row promised, adds that submodel's row linearised at the
-trial posture (where Gamma is read, not extrapolated) and solves the step again from
-the same posture (at most ROUNDS times, default 3). The row at q promised Gamma_i >= L_i = min(Gamma_i
-- d_i, 0) to first order; the added row asks Gamma_i(q1) + grad Gamma_i(q1) (dq' - dq)
->= L_i.
+trial posture (where Gamma is read, not extrapolated) and solves the step again from the
+same posture (at most ROUNDS times, default 3). The row at q promised Gamma_i >= L_i =
+min(Gamma_i - d_i, 0) to first order; the added row asks Gamma_i(q1) + grad Gamma_i(q1)
+(dq' - dq) >= L_i. This became LearnedCollision's check (sca_gym/ik/collision.py).
 
     python docs/results/around/trial_rows_proto.py FOLDER [TOL] [BOXES] [ROUNDS]
 """
