@@ -163,8 +163,15 @@ def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
     generate_dataset(config, folder, workers=workers, progress=progress, log=log,
                      anchors=anchors)
     return folder, [*commands, ["sca-gym", "dataset", "--submodel", str(number),
-                                *_dataset_args(opts), "--around", anchors_file, "--out",
-                                folder]]
+                                *_dataset_args(opts), "--around", _shown(anchors_file),
+                                "--out", folder]]
+
+
+def _shown(path: str) -> str:
+    """``path`` as a card shows it: relative to the working directory when under it (no
+    machine's absolute path in a shipped card)."""
+    rel = os.path.relpath(path)
+    return path if rel.startswith("..") else rel
 
 
 def judges(config, margin: float) -> bool:
