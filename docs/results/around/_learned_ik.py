@@ -1,5 +1,5 @@
-"""Shared by this folder's one-off scripts: the benchmark's learned pick-up IK with a
-model folder, and how many final postures end in mesh contact."""
+"""Shared by this folder's one-off scripts: the benchmark's learned pick-up IK (rows
+alone) with a model folder, and how many final postures end in mesh contact."""
 import numpy as np
 
 from sca_gym import Boundary, ICub
@@ -10,9 +10,10 @@ from sca_gym.mesh_checker import MeshChecker
 
 
 def learned_ik(folder, iterations=None, strategy=None):
-    """robot, boundary, IK and the standing configuration of the benchmark's learned-15
-    IK with the 1 cm set ``folder`` (``strategy(boundary)``: another collision
-    strategy; ``iterations``: another count)."""
+    """robot, boundary, IK and the standing configuration of the benchmark's
+    learned-15-rows IK (the rows of eq. 6 alone, as these scripts were run before the IK
+    checked its steps) with the 1 cm set ``folder`` (``strategy(boundary)``: another
+    collision strategy; ``iterations``: another count)."""
     robot = ICub()
     boundary = Boundary.load(folder, "1cm", robot=robot, backend="native", dtype=np.float32)
     default, its = methods(robot, boundary)["learned-15-rows"]
