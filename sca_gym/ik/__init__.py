@@ -9,6 +9,10 @@ Example::
     ik = DifferentialIK(robot, LearnedCollision(Boundary.load()), solver="daqp")
     q0 = pickup.standing_configuration(robot)
     result = ik.solve(q0, pickup.pickup_tasks(robot, q0, box=[0.15, -0.1, 0.1]))
+
+``LearnedCollision`` checks each step at the posture it reaches and solves it again
+with rows linearised there where Gamma fell short of its row's promise;
+``LearnedCollision(boundary, trial_rows=0)`` is the paper's rows alone.
 """
 
 from ..constraints import collision_rows
