@@ -1,7 +1,8 @@
 """One-off: the benchmark's learned pick-up IK with and without the check of each step
-(LearnedCollision's trial_rows 3 and 0), with the shipped 1 cm set.
+(LearnedCollision's trial_rows 3 and 0), with the shipped 1 cm set or ``--models FOLDER``
+(promise.txt: the set whose network of 2 was on 1.2M records + 400k, results/around/set-b2).
 
-    python docs/results/ik-checked/promise.py [BOXES] [TOLERANCE ...]
+    python docs/results/ik-checked/promise.py [--models FOLDER] [BOXES] [TOLERANCE ...]
 
 Per IK: the steps after which some Gamma_i fell below its row's promise L_i = min(Gamma_i
 - d_i, 0) by more than the tolerance, the finals closer than 1 / 5 / 10 mm by the exact
@@ -17,10 +18,14 @@ from sca_gym import Boundary, ICub
 from sca_gym.ik import DifferentialIK, LearnedCollision, pickup
 from sca_gym.mesh_checker import MeshChecker
 
-n = int(sys.argv[1]) if len(sys.argv) > 1 else 300
-tolerances = [float(t) for t in sys.argv[2:]] or [0.5]
+args = sys.argv[1:]
+folder = None
+if args[:1] == ["--models"]:
+    folder, args = args[1], args[2:]
+n = int(args[0]) if args else 300
+tolerances = [float(t) for t in args[1:]] or [0.5]
 robot = ICub()
-boundary = Boundary.load(robot=robot)
+boundary = Boundary.load(folder, robot=robot) if folder else Boundary.load(robot=robot)
 checker = MeshChecker(robot)
 q0 = pickup.standing_configuration(robot)
 boxes = pickup.sample_boxes(n, 0)
