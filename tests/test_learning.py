@@ -134,6 +134,58 @@ def test_cli_train_and_evaluate_record_metrics(data, tmp_path, capsys):
     assert "holds a dataset of submodel 4" in capsys.readouterr().err
 
 
+def test_an_interrupted_training_resumes_to_the_weights_of_an_uninterrupted_one(data, tmp_path):
+    """A run stopped after epoch 12 and resumed to epoch 24 ends with the weights, best
+    epoch and history of one run of 24 epochs; a checkpoint of other data or options
+    is refused, a damaged one gets a message."""
+    from sca_gym.learning import train_network
+
+    d = load_dataset(data[0])
+    y = d.distance < 0.01
+    config = TrainConfig(seed=3, hidden=(8, 8, 4), max_epochs=24, patience=100)
+    whole, info = train_network(d.features, y, config)
+    ckpt = str(tmp_path / "sm04.checkpoint.pt")
+    shorter = TrainConfig(seed=3, hidden=(8, 8, 4), max_epochs=12, patience=100)
+    train_network(d.features, y, shorter, checkpoint=ckpt, log=lambda m: None)
+    said = []
+    resumed, again = train_network(d.features, y, config, checkpoint=ckpt, log=said.append)
+    assert said and "after epoch 12" in said[0]
+    assert all(np.array_equal(a, b) for a, b in zip(whole.weights, resumed.weights))
+    assert all(np.array_equal(a, b) for a, b in zip(whole.biases, resumed.biases))
+    assert again["history"] == info["history"] and again["best_epoch"] == info["best_epoch"]
+    assert again["resumed_after_epochs"] == [12] and "resumed_after_epochs" not in info
+    with pytest.raises(ValueError, match="another training .*data differ"):
+        train_network(d.features, ~y, config, checkpoint=ckpt)
+    with pytest.raises(ValueError, match="option lr differ"):
+        train_network(d.features, y, TrainConfig(seed=3, hidden=(8, 8, 4), lr=1e-3),
+                      checkpoint=ckpt)
+    with open(ckpt, "r+b") as fh:
+        fh.truncate(100)
+    with pytest.raises(ValueError, match="cannot be read.*--fresh"):
+        train_network(d.features, y, config, checkpoint=ckpt)
+
+
+def test_cli_train_keeps_no_checkpoint_once_saved_and_refuses_another_runs(data, tmp_path,
+                                                                          capsys):
+    from sca_gym.learning.checkpoint import checkpoint_path
+
+    out = str(tmp_path / "nn")
+    args = ["train", "--submodel", "4", "--data", data[0], "--out", out, "--max-epochs", "3",
+            "--quiet", "--checkpoint-minutes", "0"]
+    assert main(args) == 0
+    ckpt = checkpoint_path(out, 4)
+    assert os.path.exists(model_files(out, 4)[0]) and not os.path.exists(ckpt)
+    # an interrupted run of other options left its checkpoint: refused, then --fresh
+    from sca_gym.learning import train_network
+
+    d = load_dataset(data[0])
+    train_network(d.features, d.distance < 0.01, TrainConfig(seed=1, max_epochs=2),
+                  checkpoint=ckpt)
+    assert main(args) == 2
+    assert "option seed differ" in capsys.readouterr().err and os.path.exists(ckpt)
+    assert main([*args, "--fresh"]) == 0 and not os.path.exists(ckpt)
+
+
 @pytest.mark.parametrize("method", ["svm", "sparse-svm"])
 def test_kernel_baselines_train_save_and_follow_eq2(method, data, tmp_path, robot):
     hyper = {"C": 100.0, "gamma": 1.0}

@@ -97,7 +97,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
                         progress=not args.quiet, kernel_size=args.kernel_size,
-                        submodel=args.submodel, point_pairs=args.point_pairs)
+                        submodel=args.submodel, point_pairs=args.point_pairs,
+                        fresh=args.fresh, checkpoint_minutes=args.checkpoint_minutes)
     t = model.card["training"]
     print(f"submodel {args.submodel} ({args.method}): training accuracy "
           f"{t['train_accuracy']:.4f}, {t['seconds']:.0f} s; wrote {args.out}")
@@ -246,6 +247,8 @@ def cmd_stamp_weights(args: argparse.Namespace) -> int:
 
 def register(sub) -> None:
     """Add this module's subcommands to the ``sca-gym`` parser's ``sub``."""
+    from ..learning.checkpoint import CHECKPOINT_MINUTES
+
     p = sub.add_parser("dataset", help="generate (or resume) a submodel's dataset")
     p.add_argument("--submodel", type=int, required=True, help="1..10 (paper Table I)")
     p.add_argument("--size", type=int, required=True, help="number of records")
@@ -327,6 +330,12 @@ def register(sub) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--threads", type=int, help="CPU threads of torch (default: torch's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--checkpoint-minutes", type=float, default=CHECKPOINT_MINUTES,
+                   help="a network's training saves its state in OUT/smNN.checkpoint.pt this "
+                        "often; the same command resumes it after an interruption "
+                        "(default: %(default)s)")
+    p.add_argument("--fresh", action="store_true", help="discard a checkpoint in OUT and "
+                   "train from the first epoch")
     p.set_defaults(func=cmd_train)
     p = sub.add_parser("evaluate", help="metrics of a model on a held-out dataset")
     p.add_argument("--model-dir", required=True, help="model folder (smNN.npz + .json)")

@@ -16,11 +16,19 @@ the saved network takes the paper's features ``x`` in [0, 1] unchanged.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .checkpoint import (
+    CHECKPOINT_MINUTES,
+    checkpoint_path,
+    load_checkpoint,
+    run_identity,
+    save_checkpoint,
+)
 from .network import HIDDEN, Network
 
 
@@ -54,12 +62,21 @@ def _device(name: str):
 
 
 def train_network(features: np.ndarray, collided: np.ndarray,
-                  config: TrainConfig | None = None, progress: bool = False
-                  ) -> tuple[Network, dict]:
+                  config: TrainConfig | None = None, progress: bool = False,
+                  checkpoint: str | None = None,
+                  checkpoint_minutes: float = CHECKPOINT_MINUTES,
+                  log=print) -> tuple[Network, dict]:
     """Train on features (N, dim) in [0, 1] and labels ``collided`` (N,) bool.
 
+    With ``checkpoint`` (a file path), the run's state is saved there every
+    ``checkpoint_minutes`` and after the last epoch, and a run that finds a checkpoint
+    of the same data and options goes on from it (:mod:`sca_gym.learning.checkpoint`);
+    the caller removes the file once the result is saved. ``max_minutes`` counts the
+    minutes of all the runs together.
+
     Returns the network of the best validation epoch and a history dict (epochs,
-    seconds, best validation accuracy, per-epoch losses)."""
+    seconds, best validation accuracy, per-epoch losses, the epochs a run resumed
+    after)."""
     import torch
     from torch import nn
 
@@ -98,14 +115,41 @@ def train_network(features: np.ndarray, collided: np.ndarray,
     loss_fn = nn.CrossEntropyLoss()
     gen = torch.Generator().manual_seed(config.seed)
 
-    best_acc, best_state, best_epoch, history = -1.0, None, 0, []
+    best_acc, best_state, best_epoch, history, resumed = -1.0, None, 0, [], []
+    identity = state = None
+    if checkpoint is not None:
+        identity = run_identity(config.to_dict(), x, y)
+        state = load_checkpoint(checkpoint, identity)
     t0 = time.perf_counter()
+    if state is not None:
+        net.load_state_dict(state["net"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        gen.set_state(state["gen"])
+        best_acc, best_epoch, best_state = state["best_acc"], state["best_epoch"], state["best"]
+        history, resumed = state["history"], [*state["resumed"], len(state["history"])]
+        t0 -= state["seconds"]
+        log(f"resuming {checkpoint} after epoch {len(history)} "
+            f"({state['seconds'] / 60:.1f} min trained, best validation accuracy "
+            f"{best_acc:.4f} at epoch {best_epoch})")
+
+    def save() -> None:
+        save_checkpoint(checkpoint, identity, {
+            "net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+            "gen": gen.get_state(), "best_acc": best_acc, "best_epoch": best_epoch,
+            "best": best_state, "history": history, "resumed": resumed,
+            "seconds": time.perf_counter() - t0})
+
+    saved_at = time.perf_counter()
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.max_epochs, unit="epoch", desc="training")
-    for epoch in range(1, config.max_epochs + 1):
+        bar = tqdm(total=config.max_epochs, initial=len(history), unit="epoch",
+                   desc="training")
+    stopped = bool(history) and (len(history) - best_epoch >= config.patience  # when saved
+                                 or time.perf_counter() - t0 > 60 * config.max_minutes)
+    for epoch in () if stopped else range(len(history) + 1, config.max_epochs + 1):
         net.train()
         perm = torch.randperm(len(xt), generator=gen).to(device)
         total = 0.0
@@ -133,8 +177,13 @@ def train_network(features: np.ndarray, collided: np.ndarray,
         if bar is not None:
             bar.set_postfix(val_acc=f"{val_acc:.4f}", best=f"{best_acc:.4f}")
             bar.update()
-        if (epoch - best_epoch >= config.patience
-                or time.perf_counter() - t0 > 60 * config.max_minutes):
+        stop = (epoch - best_epoch >= config.patience or epoch == config.max_epochs
+                or time.perf_counter() - t0 > 60 * config.max_minutes)
+        if checkpoint is not None and (
+                stop or time.perf_counter() - saved_at >= 60 * checkpoint_minutes):
+            save()
+            saved_at = time.perf_counter()
+        if stop:
             break
     if bar is not None:
         bar.close()
@@ -147,7 +196,8 @@ def train_network(features: np.ndarray, collided: np.ndarray,
     network = Network(weights, biases)
     info = {"epochs": len(history), "best_epoch": best_epoch, "val_accuracy": best_acc,
             "seconds": time.perf_counter() - t0, "train_samples": len(train),
-            "val_samples": n_val, "device": str(device), "history": history}
+            "val_samples": n_val, "device": str(device), "history": history,
+            **({"resumed_after_epochs": resumed} if resumed else {})}
     return network, info
 
 
@@ -230,8 +280,14 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
                 seed: int = 0, margin: float | None = None, config: TrainConfig | None = None,
                 command: str | None = None, progress: bool = False,
                 kernel_size: int = 20000, hyper: dict | None = None,
-                submodel: int | None = None, point_pairs: list[str] | None = None):
+                submodel: int | None = None, point_pairs: list[str] | None = None,
+                fresh: bool = False, checkpoint_minutes: float = CHECKPOINT_MINUTES):
     """Train the boundary model of the dataset's submodel and (with ``out``) save it.
+
+    A network's training into ``out`` keeps a checkpoint there
+    (``smNN.checkpoint.pt``, every ``checkpoint_minutes``): run the same command again
+    after an interruption and it resumes; the file is removed once the model is saved.
+    ``fresh`` discards a checkpoint found there first.
 
     Args:
         data_path: a dataset folder or packed file (:func:`sca_gym.dataset.load_dataset`),
@@ -280,7 +336,13 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
             wrap, features = PointsNetwork.scaled_with_inputs(
                 None, data.config.submodel, None if named is None else named.pairs,
                 data.features, robot, None if named is None else named.segment_pairs)
-        network, info = train_network(features, collided, config, progress=progress)
+        ckpt = None if out is None else checkpoint_path(out, data.config.submodel)
+        if ckpt is not None:
+            if fresh and os.path.exists(ckpt):
+                os.remove(ckpt)
+            os.makedirs(out, exist_ok=True)
+        network, info = train_network(features, collided, config, progress=progress,
+                                      checkpoint=ckpt, checkpoint_minutes=checkpoint_minutes)
         if wrap is not None:
             wrap.network = network
             network = wrap
@@ -300,4 +362,7 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
     model = BoundaryModel(network, card)
     if out is not None:
         model.save(out)
+        ckpt = checkpoint_path(out, data.config.submodel)
+        if os.path.exists(ckpt):  # the model is saved: the run is no longer to resume
+            os.remove(ckpt)
     return model
