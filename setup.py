@@ -14,7 +14,10 @@ setup(ext_modules=[Extension(
              "sca_gym/boundary/_native_batch.h", "sca_gym/boundary/_native_certify.h",
              "sca_gym/boundary/_native_points.h"],
     include_dirs=[numpy.get_include()],
-    extra_compile_args=["-O3", "-ffp-contract=fast", "-fno-math-errno", "-Wno-psabi",
-                        "-pthread"],
+    # -fno-trapping-math: GCC if-converts the points stage's selects (a distance's floor,
+    # the closest points' clamps) and vectorises those loops on AVX2 too; the kernel
+    # never reads the FP exception flags, and its results are bit for bit the same
+    extra_compile_args=["-O3", "-ffp-contract=fast", "-fno-math-errno", "-fno-trapping-math",
+                        "-Wno-psabi", "-pthread"],
     extra_link_args=["-pthread"],
     optional=True)])

@@ -114,6 +114,33 @@ def test_native_entry_points_refuse_edited_packed_ints(fast, where, value):
         _native.gamma_batch(q[None], params, bad, np.empty((1, 10), np.float32))
     with pytest.raises((ValueError, TypeError), match="packed|sizes differ"):
         _native.Rows(params, bad, np.arange(29), 0.0, 0.1, False)
+    with pytest.raises((ValueError, TypeError), match="packed|sizes differ"):
+        _native.Kernel(params, bad)
+
+
+@pytest.mark.skipif(native.entry() is None, reason="native kernel not built")
+def test_a_bound_kernel_checks_its_packing_once_and_reads_its_own_copy(fast):
+    """Kernel and Rows skip the per-call checks, so an edit of the caller's ints after
+    they were made must not reach them."""
+    from sca_gym.boundary import _native
+
+    params, ints = fast.packed
+    q = posture("home", fast.robot).astype(np.float32)
+    want = _native.gamma(q, params, ints, True)
+    mine = ints.copy()
+    kernel = _native.Kernel(params, mine)
+    rows = _native.Rows(params, mine, np.arange(29), 0.0, 0.1, False)
+    mine[6 + 10 + 3] = 10**6  # past q: read, it would be out of bounds
+    got = kernel(q, True)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    assert kernel(q, False)[1] is None
+    assert np.array_equal(rows.rows(q)[0], -want[1].astype(np.float64))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        kernel(np.full(29, np.nan, np.float32), True)
+    with pytest.raises(ValueError, match=r"shape \(29,\)"):
+        kernel(q[:5], True)
+    with pytest.raises(TypeError, match="not initialised"):
+        _native.Kernel.__new__(_native.Kernel)(q, True)
 
 
 @pytest.mark.skipif(native.entry() is None, reason="native kernel not built")

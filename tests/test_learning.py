@@ -150,8 +150,8 @@ def test_an_interrupted_training_resumes_to_the_weights_of_an_uninterrupted_one(
     said = []
     resumed, again = train_network(d.features, y, config, checkpoint=ckpt, log=said.append)
     assert said and "after epoch 12" in said[0]
-    assert all(np.array_equal(a, b) for a, b in zip(whole.weights, resumed.weights))
-    assert all(np.array_equal(a, b) for a, b in zip(whole.biases, resumed.biases))
+    assert all(np.array_equal(a, b) for a, b in zip(whole.weights, resumed.weights, strict=True))
+    assert all(np.array_equal(a, b) for a, b in zip(whole.biases, resumed.biases, strict=True))
     assert again["history"] == info["history"] and again["best_epoch"] == info["best_epoch"]
     assert again["resumed_after_epochs"] == [12] and "resumed_after_epochs" not in info
     with pytest.raises(ValueError, match="another training .*data differ"):

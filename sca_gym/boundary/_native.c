@@ -26,6 +26,8 @@
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
 #include <numpy/arrayobject.h>
 #include <math.h>
+#include <stddef.h>
+#include <string.h>
 #include <stdint.h>
 
 #define MAX_WIDTH 256
@@ -256,26 +258,14 @@ static int packed_weights(PyObject *params, PyObject *ints, int indices) {
     return packing_matches(p, iv, indices) ? type : 0;
 }
 
-/* The Python entry point, for callers outside numba: a numba dispatch and its boxing
- * cost ~2 us a call, this ~0.5 us.
- *   gamma(q, params, ints, grad) -> (gamma (K,), dGamma/dq (K, J) or None)
- * q (J,), converted to the params' dtype (float32 or float64) and made contiguous
- * where it is not already; raises ValueError when q is not finite or not (J,). */
-static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    (void)self;
-    if (nargs != 4) {
-        PyErr_SetString(PyExc_TypeError, "gamma(q, params, ints, grad) takes 4 arguments");
-        return NULL;
-    }
-    const int type = packed_weights(args[1], args[2], 0);
-    if (!type) return NULL;
-    PyArrayObject *p = (PyArrayObject *)args[1], *ints = (PyArrayObject *)args[2];
-    const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
-    const int grad = PyObject_IsTrue(args[3]);
-    if (grad < 0) return NULL;
-    /* q as a contiguous array of the params' dtype: the same object when it is one */
+/* Gamma (and the gradient) of q for a Python caller: q converted to the weights' dtype
+ * (the same object when it is a contiguous array of it), checked to be (J,), the kernel
+ * run with the GIL released, (gamma, grad or None) returned. once: the packing is a
+ * Kernel's own copy, checked when it was made. */
+static PyObject *single_call(PyObject *q_obj, PyArrayObject *p, const int64_t *iv, int type,
+                             int grad, int once) {
     PyArrayObject *q = (PyArrayObject *)PyArray_FROM_OTF(
-        args[0], type, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+        q_obj, type, NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
     if (q == NULL) return NULL;
     if (PyArray_NDIM(q) != 1 || PyArray_DIM(q, 0) != iv[5]) {
         Py_DECREF(q);
@@ -293,13 +283,15 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
         return NULL;
     }
     int status;
+    void *qd = PyArray_DATA(q), *pd = PyArray_DATA(p), *gd = PyArray_DATA(g),
+         *od = grad ? PyArray_DATA(o) : NULL;
     Py_BEGIN_ALLOW_THREADS
     if (type == NPY_FLOAT32)
-        status = sca_gym_gamma_f32(PyArray_DATA(q), PyArray_DATA(p), iv, PyArray_DATA(g),
-                                   grad ? PyArray_DATA(o) : NULL, grad);
+        status = once ? gamma_checked_once_f32(qd, pd, iv, gd, od, grad)
+                      : sca_gym_gamma_f32(qd, pd, iv, gd, od, grad);
     else
-        status = sca_gym_gamma_f64(PyArray_DATA(q), PyArray_DATA(p), iv, PyArray_DATA(g),
-                                   grad ? PyArray_DATA(o) : NULL, grad);
+        status = once ? gamma_checked_once_f64(qd, pd, iv, gd, od, grad)
+                      : sca_gym_gamma_f64(qd, pd, iv, gd, od, grad);
     Py_END_ALLOW_THREADS
     Py_DECREF(q);
     if (status != 1) {
@@ -319,6 +311,108 @@ static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t narg
     return out;
 }
 
+/* The Python entry point for a packing given with each call (a numba dispatch and its
+ * boxing cost ~2 us a call, this ~0.5 us; a Kernel, below, saves the packing's checks):
+ *   gamma(q, params, ints, grad) -> (gamma (K,), dGamma/dq (K, J) or None)
+ * q (J,), converted to the params' dtype (float32 or float64) and made contiguous
+ * where it is not already; raises ValueError when q is not finite or not (J,). */
+static PyObject *py_gamma(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    (void)self;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "gamma(q, params, ints, grad) takes 4 arguments");
+        return NULL;
+    }
+    const int type = packed_weights(args[1], args[2], 0);
+    if (!type) return NULL;
+    const int grad = PyObject_IsTrue(args[3]);
+    if (grad < 0) return NULL;
+    return single_call(args[0], (PyArrayObject *)args[1],
+                       (const int64_t *)PyArray_DATA((PyArrayObject *)args[2]), type, grad, 0);
+}
+
+/* A copy of a packing's ints, checked once (packed_weights with its indices), so that
+ * the kernel can skip its per-call checks: nothing outside can edit the copy. NULL with
+ * an exception set when the packing is not one of compiled.pack. */
+static int64_t *checked_copy(PyObject *params, PyObject *ints, int *type) {
+    *type = packed_weights(params, ints, 1);
+    if (!*type) return NULL;
+    const size_t size = (size_t)PyArray_SIZE((PyArrayObject *)ints) * sizeof(int64_t);
+    int64_t *copy = PyMem_Malloc(size);
+    if (copy == NULL) {
+        PyErr_NoMemory();
+        return NULL;
+    }
+    memcpy(copy, PyArray_DATA((PyArrayObject *)ints), size);
+    return copy;
+}
+
+/* Kernel(params, ints): the single-posture kernel bound to one packing, checked when
+ * made; kernel(q, grad) -> (Gamma (K,), dGamma/dq (K, J) or None), as gamma(). What
+ * Boundary calls for one posture. The params stay referenced (a referenced numpy array
+ * cannot be resized), the ints are copied. */
+typedef struct {
+    PyObject_HEAD
+    vectorcallfunc vectorcall;
+    PyArrayObject *params;
+    int64_t *ints;
+    int type;
+} KernelObject;
+
+static PyObject *kernel_call(KernelObject *k, PyObject *const *args, size_t nargsf,
+                             PyObject *kwnames) {
+    if (PyVectorcall_NARGS(nargsf) != 2 || (kwnames && PyTuple_GET_SIZE(kwnames))) {
+        PyErr_SetString(PyExc_TypeError, "kernel(q, grad) takes 2 positional arguments");
+        return NULL;
+    }
+    const int grad = PyObject_IsTrue(args[1]);
+    if (grad < 0) return NULL;
+    return single_call(args[0], k->params, k->ints, k->type, grad, 1);
+}
+
+static int kernel_init(KernelObject *k, PyObject *args, PyObject *kwargs) {
+    static char *names[] = {"params", "ints", NULL};
+    PyObject *params, *ints;
+    if (k->params != NULL) {
+        PyErr_SetString(PyExc_TypeError, "Kernel is initialised once");
+        return -1;
+    }
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OO", names, &params, &ints)) return -1;
+    k->ints = checked_copy(params, ints, &k->type);
+    if (k->ints == NULL) return -1;
+    Py_INCREF(params);
+    k->params = (PyArrayObject *)params;
+    k->vectorcall = (vectorcallfunc)kernel_call;
+    return 0;
+}
+
+static void kernel_dealloc(KernelObject *k) {
+    Py_XDECREF(k->params);
+    PyMem_Free(k->ints);
+    Py_TYPE(k)->tp_free((PyObject *)k);
+}
+
+static PyObject *kernel_uninitialised(KernelObject *k, PyObject *args, PyObject *kwargs) {
+    (void)args, (void)kwargs;
+    if (k->params == NULL)
+        PyErr_SetString(PyExc_TypeError, "Kernel was not initialised");
+    else
+        PyErr_SetString(PyExc_TypeError, "kernel(q, grad) takes 2 positional arguments");
+    return NULL;
+}
+
+static PyTypeObject KernelType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "sca_gym.boundary._native.Kernel",
+    .tp_basicsize = sizeof(KernelObject),
+    .tp_dealloc = (destructor)kernel_dealloc,
+    .tp_vectorcall_offset = offsetof(KernelObject, vectorcall),
+    .tp_call = (ternaryfunc)kernel_uninitialised,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_VECTORCALL,
+    .tp_doc = "Kernel(params, ints): the single-posture kernel bound to one packing, "
+              "checked once; kernel(q, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)",
+    .tp_init = (initproc)kernel_init,
+    .tp_new = PyType_GenericNew,
+};
+
 #include "_native_rows.h"
 #include "_native_batch.h"
 #include "_native_certify.h"
@@ -334,8 +428,11 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
         PyErr_SetString(PyExc_TypeError, "gamma_batch(q, params, ints, out) takes 4 arguments");
         return NULL;
     }
-    const int type = packed_weights(args[1], args[2], 1);
-    if (!type) return NULL;
+    int type;
+    /* checked once and copied: the loop below runs without the GIL and without the
+     * kernel's per-call checks, so no other thread may edit what it reads */
+    int64_t *iv = checked_copy(args[1], args[2], &type);
+    if (iv == NULL) return NULL;
     const int points = has_points(args[2]);
     for (int i = 0; i < 4; i += 3)
         if ((type != NPY_FLOAT32 && !points) || !PyArray_Check(args[i]) ||
@@ -344,19 +441,16 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
             PyErr_SetString(PyExc_TypeError, "gamma_batch takes contiguous q and out of the "
                                              "params' dtype (float32, or float64 with a "
                                              "points stage), and int64 ints");
+            PyMem_Free(iv);
             return NULL;
         }
     PyArrayObject *q = (PyArrayObject *)args[0], *p = (PyArrayObject *)args[1],
-                  *ints = (PyArrayObject *)args[2], *out = (PyArrayObject *)args[3];
-    const int64_t *iv = (const int64_t *)PyArray_DATA(ints);
-    if (iv[1] > MAX_WIDTH || iv[2] > MAX_WIDTH || iv[3] > MAX_WIDTH || iv[4] > MAX_WIDTH) {
-        PyErr_SetString(PyExc_ValueError, "a layer is wider than MAX_WIDTH");
-        return NULL;
-    }
+                  *out = (PyArrayObject *)args[3];
     if (PyArray_NDIM(q) != 2 || PyArray_DIM(q, 1) != iv[5] || PyArray_NDIM(out) != 2 ||
         PyArray_DIM(out, 0) != PyArray_DIM(q, 0) || PyArray_DIM(out, 1) != iv[0]) {
         PyErr_Format(PyExc_ValueError, "q must be (N, %lld) and out (N, %lld)",
                      (long long)iv[5], (long long)iv[0]);
+        PyMem_Free(iv);
         return NULL;
     }
     int status = 1;
@@ -369,14 +463,15 @@ static PyObject *py_gamma_batch(PyObject *self, PyObject *const *args, Py_ssize_
         status = kernel((const T *)PyArray_DATA(q) + i * J, PyArray_DATA(p), iv,           \
                         (T *)PyArray_DATA(out) + i * K, NULL, 0)
     if (points && type == NPY_FLOAT64) {
-        EACH_POSTURE(double, sca_gym_gamma_f64);
+        EACH_POSTURE(double, gamma_checked_once_f64);
     } else if (points) {
-        EACH_POSTURE(float, sca_gym_gamma_f32);
+        EACH_POSTURE(float, gamma_checked_once_f32);
     } else {
         sca_gym_gamma_batch_f32(PyArray_DATA(q), n, PyArray_DATA(p), iv, PyArray_DATA(out));
     }
     Py_END_ALLOW_THREADS
 #undef EACH_POSTURE
+    PyMem_Free(iv);
     if (status != 1) {
         PyErr_SetString(PyExc_ValueError, status == 0 ? "q contains NaN or inf" : BAD_PACKING);
         return NULL;
@@ -402,12 +497,18 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC PyInit__native(void) {
     import_array();
-    if (PyType_Ready(&RowsType) < 0) return NULL;
+    if (PyType_Ready(&RowsType) < 0 || PyType_Ready(&KernelType) < 0) return NULL;
     PyObject *m = PyModule_Create(&module);
     if (m == NULL) return NULL;
     Py_INCREF(&RowsType);
     if (PyModule_AddObject(m, "Rows", (PyObject *)&RowsType) < 0) {
         Py_DECREF(&RowsType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    Py_INCREF(&KernelType);
+    if (PyModule_AddObject(m, "Kernel", (PyObject *)&KernelType) < 0) {
+        Py_DECREF(&KernelType);
         Py_DECREF(m);
         return NULL;
     }

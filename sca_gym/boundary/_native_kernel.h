@@ -125,31 +125,36 @@ INLINE void BACK(T *restrict out, const T *restrict g, const T *restrict w, int 
 
 /* See _native.c: Gamma (K,) and, with grad, dGamma/dq (K, J) into zeroed out; 0 when q is
  * not finite (nothing evaluated). The networks read z = [q, d(q)]: q, then the point
- * distances of the points stage (_native_points.h), when the packing has one. */
-EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict p,
-                                          const int64_t *restrict ints, T *restrict gamma,
-                                          T *restrict out, int grad) {
+ * distances of the points stage (_native_points.h), when the packing has one. check: the
+ * packing's widths and indices are checked first (-1 when one is out of range); a caller
+ * that checked its own copy of the packing once (packed_weights with indices) passes 0,
+ * which saves ~6 % of a call. */
+INLINE int CAT(gamma_body, SUF)(const T *restrict q, const T *restrict p,
+                                const int64_t *restrict ints, T *restrict gamma,
+                                T *restrict out, int grad, int check) {
     const int K = (int)ints[0], W = (int)ints[1], n1 = (int)ints[2], n2 = (int)ints[3],
               n3 = (int)ints[4], J = (int)ints[5];
     const int64_t *n_used = ints + 6, *used = ints + 6 + K, *st = used + (long)K * W;
     for (int t = 0; t < J; t++)
         if (!isfinite(q[t])) return 0;
-    if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
     const int O = (int)st[1], Z = J + (int)st[4];
-    if (!(O ? stage_ok(st, J, K) : st[4] == 0)) return -1;
     const int64_t *lw = live_widths(st);
-    if (!live_ok(lw, K, ints + 2)) return -1;
+    if (check) {
+        if (W > MAX_WIDTH || n1 > MAX_WIDTH || n2 > MAX_WIDTH || n3 > MAX_WIDTH) return -1;
+        if (!(O ? stage_ok(st, J, K) : st[4] == 0)) return -1;
+        if (!live_ok(lw, K, ints + 2)) return -1;
+        /* an index outside z or a count above W, before reading any (one vectorised
+         * pass) */
+        uint64_t bad = 0;
+        for (long t = 0; t < (long)K * W; t++) bad |= (uint64_t)used[t] >= (uint64_t)Z;
+        for (int k = 0; k < K; k++) bad |= (uint64_t)n_used[k] > (uint64_t)W;
+        if (bad) return -1;
+    }
     const T *w1 = p, *b1 = w1 + (long)K * W * n1, *w2 = b1 + K * n1,
             *b2 = w2 + (long)K * n1 * n2, *w3 = b2 + K * n2, *b3 = w3 + (long)K * n2 * n3,
             *wo = b3 + K * n3, *bo = wo + K * n3;
     T x[MAX_WIDTH] ALIGN, h1[MAX_WIDTH] ALIGN, h2[MAX_WIDTH] ALIGN, h3[MAX_WIDTH] ALIGN,
       g1[MAX_WIDTH] ALIGN, g2[MAX_WIDTH] ALIGN, g3[MAX_WIDTH] ALIGN;
-    /* Numba callers reach this without an entry point's packing check: refuse an index
-     * outside z or a count above W before reading any (one vectorised pass). */
-    uint64_t bad = 0;
-    for (long t = 0; t < (long)K * W; t++) bad |= (uint64_t)used[t] >= (uint64_t)Z;
-    for (int k = 0; k < K; k++) bad |= (uint64_t)n_used[k] > (uint64_t)W;
-    if (bad) return -1;
     /* the stage's work arrays at its own sizes (a few kB: they stay in L1) */
     const int nF = O ? (int)st[2] : 1, nP = O ? (int)st[3] : 1, nD = O ? (int)st[4] : 1;
     T zs[O ? Z : 1], fr[12 * nF], wax[3 * nF], pts[3 * nP], ud[5 * nD], gz[nD], force[6 * nP];
@@ -205,6 +210,21 @@ EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict
                                           gz + (outs[6 * o + 3] - J), outk, force);
     }
     return 1;
+}
+
+/* The kernel for numba callers and _native.gamma: it checks the packing it is given. */
+EXPORT CLONES int CAT(sca_gym_gamma, SUF)(const T *restrict q, const T *restrict p,
+                                          const int64_t *restrict ints, T *restrict gamma,
+                                          T *restrict out, int grad) {
+    return CAT(gamma_body, SUF)(q, p, ints, gamma, out, grad, 1);
+}
+
+/* The kernel for entry points that checked their own copy of the packing once (Kernel,
+ * Rows, gamma_batch): the same arithmetic without the checks. */
+static CLONES int CAT(gamma_checked_once, SUF)(const T *restrict q, const T *restrict p,
+                                               const int64_t *restrict ints,
+                                               T *restrict gamma, T *restrict out, int grad) {
+    return CAT(gamma_body, SUF)(q, p, ints, gamma, out, grad, 0);
 }
 
 #undef LD

@@ -35,7 +35,8 @@ enum { IDLE, PENDING, RUNNING, DONE };
 
 typedef struct {
     PyObject_HEAD
-    PyArrayObject *params, *ints;
+    PyArrayObject *params;
+    int64_t *ints; /* a copy, checked once (checked_copy) */
     int type, threaded;
     int64_t K, J, n;
     int64_t *columns;
@@ -88,11 +89,12 @@ static void rows_compute(RowsObject *r) {
     const int64_t K = r->K, J = r->J, n = r->n;
     const size_t size = r->type == NPY_FLOAT32 ? sizeof(float) : sizeof(double);
     memset(r->grad, 0, (size_t)(K * J) * size);
-    const int64_t *iv = (const int64_t *)PyArray_DATA(r->ints);
     if (r->type == NPY_FLOAT32)
-        r->status = sca_gym_gamma_f32(r->q, PyArray_DATA(r->params), iv, r->gamma, r->grad, 1);
+        r->status = gamma_checked_once_f32(r->q, PyArray_DATA(r->params), r->ints, r->gamma,
+                                           r->grad, 1);
     else
-        r->status = sca_gym_gamma_f64(r->q, PyArray_DATA(r->params), iv, r->gamma, r->grad, 1);
+        r->status = gamma_checked_once_f64(r->q, PyArray_DATA(r->params), r->ints, r->gamma,
+                                           r->grad, 1);
     if (r->status != 1) return;
     r->min_gamma = INFINITY;
     for (int64_t i = 0; i < K; i++) {
@@ -204,7 +206,7 @@ static void rows_dealloc(RowsObject *r) {
         while (atomic_load(&r->state) == RUNNING) cpu_relax(); /* the worker's last job */
     }
     Py_XDECREF(r->params);
-    Py_XDECREF(r->ints);
+    PyMem_Free(r->ints);
     PyMem_Free(r->columns);
     PyMem_Free(r->q);
     PyMem_Free(r->gamma);
@@ -227,10 +229,12 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
     if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOddp", names, &params, &ints,
                                      &columns_obj, &margin, &exp_floor, &threaded))
         return -1;
-    const int type = packed_weights(params, ints, 1);
-    if (!type) return -1;
-    PyArrayObject *p = (PyArrayObject *)params, *iv_arr = (PyArrayObject *)ints;
-    const int64_t *iv = (const int64_t *)PyArray_DATA(iv_arr);
+    int type;
+    int64_t *iv = checked_copy(params, ints, &type);
+    if (iv == NULL) return -1;
+    PyMem_Free(r->ints); /* a failed init before */
+    r->ints = iv;        /* freed by rows_dealloc from here on */
+    PyArrayObject *p = (PyArrayObject *)params;
     if (iv[5] > MAX_WIDTH) { /* start() and rows() read q into MAX_WIDTH-long buffers */
         PyErr_SetString(PyExc_ValueError, "more joints than MAX_WIDTH");
         return -1;
@@ -269,9 +273,7 @@ static int rows_init(RowsObject *r, PyObject *args, PyObject *kwargs) {
     memcpy(r->columns, cv, (size_t)r->n * sizeof(int64_t));
     Py_DECREF(cols);
     Py_INCREF(params);
-    Py_INCREF(ints);
     r->params = p;
-    r->ints = iv_arr;
     r->type = type;
     r->margin = margin;
     r->exp_floor = exp_floor;

@@ -150,8 +150,6 @@ class Boundary:
                     raise
                 # networks on points without the native kernel: numpy serves them
         self._entry = None if self._numba is None else self._numba.entry
-        if self._entry is not None:
-            self._params, self._ints = self._numba.params, self._numba.ints
         self._single = self._numba or self._numpy
         self._rows_of: dict[tuple, np.ndarray] = {}
         self._torch = TorchKernel(self.weights, device) if backend == "torch" else None
@@ -263,9 +261,9 @@ class Boundary:
     def _eval(self, q, grad: bool):
         if (self._entry is not None and type(q) is np.ndarray and q.ndim == 1
                 and q.dtype.char in "fd"):
-            # the native kernel's entry point: it converts q to its dtype and checks
-            # shape and finiteness itself (a call here costs ~1 us less than the checks)
-            return self._entry(q, self._params, self._ints, grad)
+            # the native kernel bound to the packing: it converts q to its dtype and
+            # checks shape and finiteness itself (~1 us less than the checks here)
+            return self._entry(q, grad)
         if (self._numba is not None and type(q) is np.ndarray and q.dtype == self.dtype
                 and q.shape == (len(self.joint_names),)):
             return self._numba.single(q, grad)  # checks finiteness inside the kernel

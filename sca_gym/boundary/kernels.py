@@ -229,6 +229,7 @@ class NumbaKernel:
     def __init__(self, weights: FusedWeights, stage=None) -> None:
         from .compiled import MAX_WIDTH, kernels, pack
         from .native import entry as native_entry
+        from .native import kernel as native_kernel
 
         if stage is not None and native_entry() is None:
             raise ValueError("networks on point distances need the native kernel, which "
@@ -239,9 +240,11 @@ class NumbaKernel:
             raise ValueError(f"backend 'numba' takes layers of at most {MAX_WIDTH} neurons "
                              f"and joints, got {self.ints[1:5].tolist()}: use backend='numpy'")
         self._single = kernels()["single"]
-        # Python callers go straight to the native kernel's entry point where it is
-        # built (a numba dispatch costs more than the kernel's own arithmetic).
-        self.entry = native_entry() if "single_native" in kernels() else None
+        # Python callers go straight to the native kernel where it is built (a numba
+        # dispatch costs more than the kernel's own arithmetic), bound to this packing:
+        # entry(q, grad) -> (Gamma, dGamma/dq or None)
+        self.entry = (native_kernel(self.params, self.ints) if "single_native" in kernels()
+                      else None)
         self._gamma_batch = None
         # float64 batches too where a points stage runs: the C loop over the postures
         # is ~15x numpy's batched forward kinematics (100k postures of the shipped set:

@@ -38,6 +38,18 @@ def entry():
     return _native.gamma
 
 
+def kernel(params, ints):
+    """The single-posture kernel bound to one packing (``_native.Kernel``): checked and
+    its ints copied once, then ``kernel(q, grad) -> (Gamma, dGamma/dq or None)`` runs
+    without the per-call checks of :func:`entry`'s function; None where the kernel is
+    not built or switched off."""
+    if entry() is None:
+        return None
+    from . import _native
+
+    return _native.Kernel(params, ints)
+
+
 def cores() -> int:
     """CPU cores this process may run on."""
     try:
