@@ -134,6 +134,9 @@ def test_a_bound_kernel_checks_its_packing_once_and_reads_its_own_copy(fast):
     got = kernel(q, True)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
     assert kernel(q, False)[1] is None
+    for other in (list(q), q[None], q.astype(np.int64)):  # Boundary's general path
+        assert kernel(other, True) is NotImplemented
+    assert np.array_equal(fast.gamma_and_grad(list(q))[1], want[1])
     assert np.array_equal(rows.rows(q)[0], -want[1].astype(np.float64))
     with pytest.raises(ValueError, match="NaN or inf"):
         kernel(np.full(29, np.nan, np.float32), True)

@@ -347,9 +347,11 @@ static int64_t *checked_copy(PyObject *params, PyObject *ints, int *type) {
 }
 
 /* Kernel(params, ints): the single-posture kernel bound to one packing, checked when
- * made; kernel(q, grad) -> (Gamma (K,), dGamma/dq (K, J) or None), as gamma(). What
- * Boundary calls for one posture. The params stay referenced (a referenced numpy array
- * cannot be resized), the ints are copied. */
+ * made; kernel(q, grad) -> (Gamma (K,), dGamma/dq (K, J) or None), as gamma(), for q a
+ * 1-D float32 or float64 numpy array, and NotImplemented for anything else (lists,
+ * batches, other dtypes: the caller's general path). What Boundary calls first for
+ * every input. The params stay referenced (a referenced numpy array cannot be
+ * resized), the ints are copied. */
 typedef struct {
     PyObject_HEAD
     vectorcallfunc vectorcall;
@@ -364,9 +366,14 @@ static PyObject *kernel_call(KernelObject *k, PyObject *const *args, size_t narg
         PyErr_SetString(PyExc_TypeError, "kernel(q, grad) takes 2 positional arguments");
         return NULL;
     }
+    PyObject *q = args[0];
+    if (!PyArray_CheckExact(q) || PyArray_NDIM((PyArrayObject *)q) != 1 ||
+        (PyArray_TYPE((PyArrayObject *)q) != NPY_FLOAT32 &&
+         PyArray_TYPE((PyArrayObject *)q) != NPY_FLOAT64))
+        Py_RETURN_NOTIMPLEMENTED;
     const int grad = PyObject_IsTrue(args[1]);
     if (grad < 0) return NULL;
-    return single_call(args[0], k->params, k->ints, k->type, grad, 1);
+    return single_call(q, k->params, k->ints, k->type, grad, 1);
 }
 
 static int kernel_init(KernelObject *k, PyObject *args, PyObject *kwargs) {
@@ -408,7 +415,8 @@ static PyTypeObject KernelType = {
     .tp_call = (ternaryfunc)kernel_uninitialised,
     .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_VECTORCALL,
     .tp_doc = "Kernel(params, ints): the single-posture kernel bound to one packing, "
-              "checked once; kernel(q, grad) -> (Gamma (K,), dGamma/dq (K, J) or None)",
+              "checked once; kernel(q, grad) -> (Gamma (K,), dGamma/dq (K, J) or None) "
+              "for q a 1-D float32 or float64 array, NotImplemented otherwise",
     .tp_init = (initproc)kernel_init,
     .tp_new = PyType_GenericNew,
 };

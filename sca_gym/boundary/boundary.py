@@ -259,11 +259,13 @@ class Boundary:
         return arr, arr.ndim == 1
 
     def _eval(self, q, grad: bool):
-        if (self._entry is not None and type(q) is np.ndarray and q.ndim == 1
-                and q.dtype.char in "fd"):
-            # the native kernel bound to the packing: it converts q to its dtype and
-            # checks shape and finiteness itself (~1 us less than the checks here)
-            return self._entry(q, grad)
+        # one posture as a float array: the native kernel bound to the packing, which
+        # converts q to its dtype and checks shape and finiteness itself (~1 us less
+        # than the checks here), and answers NotImplemented for any other input
+        if self._entry is not None:
+            out = self._entry(q, grad)
+            if out is not NotImplemented:
+                return out
         if (self._numba is not None and type(q) is np.ndarray and q.dtype == self.dtype
                 and q.shape == (len(self.joint_names),)):
             return self._numba.single(q, grad)  # checks finiteness inside the kernel
@@ -291,6 +293,10 @@ class Boundary:
 
     def gamma_and_grad(self, q):
         """``(Gamma, dGamma/dq)``: (10,), (10, 29) or (N, 10), (N, 10, 29); radians."""
+        if self._entry is not None:  # _eval's first branch, one Python call sooner
+            out = self._entry(q, True)
+            if out is not NotImplemented:
+                return out
         return self._eval(q, True)
 
     def gamma_of(self, q, submodels, grad: bool = False, check: bool = True):

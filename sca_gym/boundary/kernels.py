@@ -278,7 +278,9 @@ class NumbaKernel:
 
     def single(self, q: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         if self.entry is not None:  # ValueError on NaN/inf or a wrong shape
-            return self.entry(q, self.params, self.ints, grad)
+            out = self.entry(q, grad)
+            if out is not NotImplemented:  # (an array subclass, say)
+                return out
         gamma, out, finite = self._single(q, self.params, self.ints, grad)
         if not finite:
             raise ValueError("q contains NaN or inf")
