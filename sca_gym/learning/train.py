@@ -6,7 +6,8 @@ validation-based stopping: training ends when validation accuracy has not improv
 for ``patience`` epochs (or at ``max_epochs`` / ``max_minutes``), and the weights of the
 best validation epoch are kept. The validation split is drawn from the training data
 with the seed; the held-out test sets are never seen. Deterministic under a seed on a
-given device and thread count.
+given device and thread count, across interruptions too: a run keeps a checkpoint and
+resumes from it (:mod:`sca_gym.learning.checkpoint`).
 
 The network is trained on centred inputs ``u = 2x - 1`` in [-1, 1] (better conditioned
 for tanh units: measured +2 points of accuracy at equal epochs on submodel 1), and the
