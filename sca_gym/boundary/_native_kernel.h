@@ -112,10 +112,11 @@ INLINE void BACK(T *restrict out, const T *restrict g, const T *restrict w, int 
                  int n_in, int ld) {
     for (int j = 0; j < n_rows; j += L) {
         V a[L];
-        for (int r = 0; r < L; r++) a[r] = BC(0);
+        const T *row[L]; /* one base per row: each load is (row + 4 i), no address adds */
+        for (int r = 0; r < L; r++) a[r] = BC(0), row[r] = w + (long)(j + r) * ld;
         for (int i = 0; i < n_in; i += L) {
             const V gi = LD(g + i);
-            for (int r = 0; r < L; r++) a[r] += LD(w + (long)(j + r) * ld + i) * gi;
+            for (int r = 0; r < L; r++) a[r] += LD(row[r] + i) * gi;
         }
         ST(out + j, REDUCE(a));
     }
