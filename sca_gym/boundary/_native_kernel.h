@@ -196,7 +196,7 @@ INLINE int CAT(gamma_body, SUF)(const T *restrict q, const T *restrict p,
         const int64_t *outs = st + 5 + 4 * st[0] + 3 * st[2] + st[3];
         for (int o = 0; o < O; o++) /* a distance no weight reads has gradient 0 */
             if (outs[6 * o] == k)
-                for (int i = 0; i < outs[6 * o + 4]; i++) gz[outs[6 * o + 3] - J + i] = 0;
+                memset(gz + (outs[6 * o + 3] - J), 0, (size_t)outs[6 * o + 4] * sizeof(T));
         /* the used entries are sorted (compiled.pack): the joints, then the distances */
         int t = 0;
         for (; t < rows && used[k * W + t] < J; t++) outk[used[k * W + t]] = x[t];
