@@ -79,12 +79,15 @@ def _towards(env, goal):
 def test_filter_keeps_the_robot_out_of_the_collision_it_is_driven_into(boundary):
     """Driven straight at the hands-crossed collision. The arm-arm network (SM1) is the
     least accurate one at 1 cm, so the filter keeps Gamma >= m, the smallest margin at
-    which no collided posture of SM1's uniform held-out set passes as free."""
+    which no posture of SM1's collided held-out set (5000 uniform collided postures)
+    passes as free. (The uniform set's 110 collided postures are too few to set it: with
+    the 4.8M network none passes at m = 1, and the hands then meet at Gamma ~ 1.)"""
     from sca_gym.boundary.boundary import models_folder
     from sca_gym.learning import gamma_margin_rates
 
-    uniform = os.path.join(os.path.dirname(models_folder()), "testsets", "sm01-uniform.npz")
-    rates = gamma_margin_rates(boundary, 1, uniform, [1.0, 2.0, 3.0, 5.0, 8.0])["rates"]
+    collided = os.path.join(os.path.dirname(models_folder()), "testsets", "sm01-collided.npz")
+    rates = gamma_margin_rates(boundary, 1, collided, [1.0, 2.0, 3.0, 5.0, 8.0])["rates"]
+    assert all(r["rejected_free"] is None for r in rates)  # no free posture in that set
     margin = next(r["gamma_margin"] for r in rates if r["false_free"] == 0)
     goal = posture("hands_crossed", boundary.robot)
     plain = gym.make("sca_gym/ICubReach-v0")

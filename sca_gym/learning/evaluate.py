@@ -94,15 +94,18 @@ def gamma_margin_rates(boundary, number: int, data_path: str, gamma_margins,
                        margin: float | None = None) -> dict:
     """For each threshold m on Gamma (a validity margin, as the planners use): the share
     of the collided records with Gamma > m (``false_free``: passed as valid) and of the
-    free ones with Gamma <= m (``rejected_free``)."""
+    free ones with Gamma <= m (``rejected_free``); None for a class the set does not
+    hold (the ``collided`` held-out sets hold collided postures only)."""
     gamma, collided, data, margin = _boundary_gamma(boundary, number, data_path, margin)
-    if collided.all() or not collided.any():
-        raise ValueError(f"{data_path} holds a single class at the {margin} m threshold")
+
+    def share(values, m, above):
+        return None if not len(values) else float(np.mean(values > m if above else values <= m))
+
     return {"dataset": data_path, "content_hash": data.content_hash, "margin_m": margin,
             "collided": int(collided.sum()), "free": int((~collided).sum()),
             "rates": [{"gamma_margin": float(m),
-                       "false_free": float(np.mean(gamma[collided] > m)),
-                       "rejected_free": float(np.mean(gamma[~collided] <= m))}
+                       "false_free": share(gamma[collided], m, True),
+                       "rejected_free": share(gamma[~collided], m, False)}
                       for m in gamma_margins]}
 
 
