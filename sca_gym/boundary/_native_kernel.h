@@ -129,7 +129,7 @@ INLINE void BACK(T *restrict out, const T *restrict g, const T *restrict w, int 
  * distances of the points stage (_native_points.h), when the packing has one. check: the
  * packing's widths and indices are checked first (-1 when one is out of range); a caller
  * that checked its own copy of the packing once (packed_weights with indices) passes 0,
- * which saves ~6 % of a call. */
+ * which saves ~6 % of a call's instructions and ~4 % of its time. */
 INLINE int CAT(gamma_body, SUF)(const T *restrict q, const T *restrict p,
                                 const int64_t *restrict ints, T *restrict gamma,
                                 T *restrict out, int grad, int check) {
