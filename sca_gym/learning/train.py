@@ -148,8 +148,12 @@ def train_network(features: np.ndarray, collided: np.ndarray,
 
         bar = tqdm(total=config.max_epochs, initial=len(history), unit="epoch",
                    desc="training")
-    stopped = bool(history) and (len(history) - best_epoch >= config.patience  # when saved
-                                 or time.perf_counter() - t0 > 60 * config.max_minutes)
+    def out_of_patience_or_time(epoch: int) -> bool:  # (max_epochs ends the range)
+        return (epoch - best_epoch >= config.patience
+                or time.perf_counter() - t0 > 60 * config.max_minutes)
+
+    # a resumed run whose saved state had already stopped trains no further epoch
+    stopped = bool(history) and out_of_patience_or_time(len(history))
     for epoch in () if stopped else range(len(history) + 1, config.max_epochs + 1):
         net.train()
         perm = torch.randperm(len(xt), generator=gen).to(device)
@@ -178,8 +182,7 @@ def train_network(features: np.ndarray, collided: np.ndarray,
         if bar is not None:
             bar.set_postfix(val_acc=f"{val_acc:.4f}", best=f"{best_acc:.4f}")
             bar.update()
-        stop = (epoch - best_epoch >= config.patience or epoch == config.max_epochs
-                or time.perf_counter() - t0 > 60 * config.max_minutes)
+        stop = epoch == config.max_epochs or out_of_patience_or_time(epoch)
         if checkpoint is not None and (
                 stop or time.perf_counter() - saved_at >= 60 * checkpoint_minutes):
             save()
