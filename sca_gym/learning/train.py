@@ -328,6 +328,7 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
         raise ValueError(f"{data_path} was generated from other URDF/mesh files than the "
                          f"installed {robot.model_name}; regenerate it")
     collided, margin = collided_labels(data, margin)
+    ckpt = None if out is None else checkpoint_path(out, data.config.submodel)
     if method in ("nn", "nn-points"):
         config = config or TrainConfig(seed=seed)
         features, wrap = data.features, None
@@ -340,7 +341,6 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
             wrap, features = PointsNetwork.scaled_with_inputs(
                 None, data.config.submodel, None if named is None else named.pairs,
                 data.features, robot, None if named is None else named.segment_pairs)
-        ckpt = None if out is None else checkpoint_path(out, data.config.submodel)
         if ckpt is not None:
             if fresh and os.path.exists(ckpt):
                 os.remove(ckpt)
@@ -366,7 +366,6 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
     model = BoundaryModel(network, card)
     if out is not None:
         model.save(out)
-        ckpt = checkpoint_path(out, data.config.submodel)
         if os.path.exists(ckpt):  # the model is saved: the run is no longer to resume
             os.remove(ckpt)
     return model
