@@ -17,6 +17,7 @@ from sca_gym.learning import (
     load_model,
     model_files,
     train_model,
+    train_network,
 )
 
 
@@ -138,7 +139,6 @@ def test_an_interrupted_training_resumes_to_the_weights_of_an_uninterrupted_one(
     """A run stopped after epoch 12 and resumed to epoch 24 ends with the weights, best
     epoch and history of one run of 24 epochs; a checkpoint of other data or options
     is refused, a damaged one gets a message."""
-    from sca_gym.learning import train_network
 
     d = load_dataset(data[0])
     y = d.distance < 0.01
@@ -176,7 +176,6 @@ def test_cli_train_keeps_no_checkpoint_once_saved_and_refuses_another_runs(data,
     ckpt = checkpoint_path(out, 4)
     assert os.path.exists(model_files(out, 4)[0]) and not os.path.exists(ckpt)
     # an interrupted run of other options left its checkpoint: refused, then --fresh
-    from sca_gym.learning import train_network
 
     d = load_dataset(data[0])
     train_network(d.features, d.distance < 0.01, TrainConfig(seed=1, max_epochs=2),
@@ -254,11 +253,57 @@ def test_report_runs_the_protocol_and_writes_tables(tmp_path):
     assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2  # not comparable
 
 
+def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path):
+    # Table VI of a model set: each split trains the set's network (here submodel 8 on
+    # joints and three point distances, scaled on the split's training rows), exactly
+    # as a network trained by hand on that split.
+    from sca_gym.learning.points_network import PointsNetwork
+    from sca_gym.link_points import PointDistances
+    from sca_gym.robot import ICub
+
+    pairs = ["l_foot:0|r_foot:0", "l_ankle_1|r_ankle_1", "l_upper_leg|r_foot:7"]
+    recipe = {"train": {"size": 400, "seed": 0, "chunk_size": 200},
+              "tests": {}, "sets": {"nn-1cm": {"margin": 0.01, "submodels": [8],
+                                               "hidden": [8, 4],
+                                               "method_of": {"8": "nn-points"},
+                                               "point_pairs_of": {"8": pairs}}}}
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    root = tmp_path / "data"
+    generate_dataset(DatasetConfig(submodel=8, size=400, chunk_size=200),
+                     str(root / "train" / "sm08"), log=lambda m: None)
+    out = str(tmp_path / "report")
+    argv = ["report", "--recipe", str(path), "--set", "nn-1cm", "--data-root", str(root),
+            "--out", out, "--repetitions", "2", "--test-size", "100", "--max-epochs", "3"]
+    assert main(argv) == 0
+    report = json.load(open(f"{out}/report.json"))
+    assert report["networks"]["8"]["point_pairs"] == pairs and report["margin"] == 0.01
+    run = report["submodels"]["8"]["nn"]["runs"][1]
+
+    data = load_dataset(str(root / "train" / "sm08"))
+    perm = np.random.default_rng(1).permutation(400)
+    train, test = perm[100:], perm[:100]
+    robot = ICub()
+    named = PointDistances.named(robot, 8, pairs)
+    net, inputs = PointsNetwork.scaled_with_inputs(None, 8, named.pairs, data.features[train],
+                                                   robot, named.segment_pairs)
+    y = data.collided(0.01)
+    net.network, _ = train_network(inputs, y[train],
+                                   TrainConfig(seed=1, hidden=(8, 4), max_epochs=3))
+    gamma = net.gamma(data.features[test])
+    assert run["accuracy"] == pytest.approx(np.mean((gamma <= 0) == y[test]), abs=1e-12)
+    assert run["n_parameters"] == (12 + 3) * 8 + 8 + 8 * 4 + 4 + 4 * 2 + 2 + 2 * 3
+
+    recipe["sets"]["nn-1cm"]["point_pairs_of"]["8"] = pairs[:2]  # not mixed in
+    path.write_text(json.dumps(recipe))
+    assert main(argv) == 2
+    assert main([*argv, "--methods", "svm"]) == 2  # a set's Table VI is of networks
+
+
 def test_centring_is_folded_exactly_into_the_first_layer(data):
     """Training uses u = 2x - 1; the saved network must give the same predictions on x
     as the trained one did on u (its validation accuracy is reproduced)."""
     from sca_gym.dataset import load_dataset
-    from sca_gym.learning import train_network
 
     d = load_dataset(data[0])
     y = d.distance < 0.01

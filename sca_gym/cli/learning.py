@@ -124,16 +124,46 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     from ..learning import TrainConfig
-    from ..learning.report import merge_reports, run_report
+    from ..learning.report import METHODS, merge_reports, run_report
 
+    config = TrainConfig(max_epochs=args.max_epochs, max_minutes=args.max_minutes)
     if args.merge:
         merge_reports(args.merge, args.out)
+    elif args.recipe:
+        from ..learning.recipe import Recipe
+
+        recipe = Recipe.read(args.recipe)
+        if args.set not in recipe.sets:
+            raise ValueError(f"--set names none of {args.recipe}'s model sets "
+                             f"({', '.join(recipe.sets)})")
+        if args.methods not in (None, ["nn"]):
+            raise ValueError("--recipe runs Table VI of a set's networks: --methods nn only")
+        spec = recipe.sets[args.set]
+        numbers = tuple(args.submodels or spec["submodels"])
+        untrained = sorted(set(numbers) - set(spec["submodels"]))
+        if untrained:
+            raise ValueError(f"the set {args.set} trains no network of submodels {untrained}")
+        extra = [k for k in numbers if recipe.extras(args.set, k)]
+        if extra:
+            raise ValueError(f"the set {args.set}'s networks of {extra} train on extra parts "
+                             f"besides their dataset; Table VI splits one dataset")
+        if recipe.torch_threads:  # as the recipe's networks were trained
+            import torch
+
+            torch.set_num_threads(recipe.torch_threads)
+        root = args.data_root or "data"
+        run_report(root, args.out, methods=("nn",), repetitions=args.repetitions,
+                   test_size=args.test_size, submodels=numbers,
+                   margin=spec["margin"] if args.margin is None else args.margin,
+                   config=config, networks=recipe.networks(args.set),
+                   folders={k: recipe.train_folder(root, k, args.set) for k in numbers})
     else:
-        run_report(args.data_root, args.out, methods=tuple(args.methods),
+        run_report(args.data_root or "data/train", args.out,
+                   methods=tuple(args.methods or METHODS),
                    repetitions=args.repetitions, test_size=args.test_size,
                    kernel_size=args.kernel_size,
                    submodels=tuple(args.submodels) if args.submodels else None,
-                   margin=args.margin, config=TrainConfig(max_epochs=args.max_epochs))
+                   margin=args.margin, config=config)
     print(open(os.path.join(args.out, "tables.md")).read())
     print(f"wrote {args.out}/report.json and {args.out}/tables.md")
     return 0
@@ -345,10 +375,14 @@ def register(sub) -> None:
     p.add_argument("--record", help="store the metrics in the model card under this name")
     p.set_defaults(func=cmd_evaluate)
     p = sub.add_parser("report", help="the paper's protocol: Tables II and IV-VI")
-    p.add_argument("--data-root", default="data/train", help="folder of smNN datasets")
+    p.add_argument("--data-root", help="folder of smNN datasets (default: data/train); "
+                   "with --recipe, the DATA_ROOT its datasets are under (default: data)")
     p.add_argument("--out", default="results", help="folder for report.json, tables.md")
-    p.add_argument("--methods", nargs="+", default=["nn", "svm", "sparse-svm"],
-                   choices=("nn", "svm", "sparse-svm"))
+    p.add_argument("--methods", nargs="+", choices=("nn", "svm", "sparse-svm"),
+                   help="methods to run (default: all three)")
+    p.add_argument("--recipe", help="Table VI of a recipe's model set instead: its networks "
+                   "(widths, point distances), datasets and margin (with --set)")
+    p.add_argument("--set", help="the recipe's model set (e.g. nn-paper)")
     p.add_argument("--repetitions", type=int, default=5)
     p.add_argument("--test-size", type=int, default=30000)
     p.add_argument("--kernel-size", type=int, default=20000,
@@ -356,6 +390,8 @@ def register(sub) -> None:
     p.add_argument("--submodels", type=int, nargs="+")
     p.add_argument("--margin", type=float)
     p.add_argument("--max-epochs", type=int, default=400)
+    p.add_argument("--max-minutes", type=float, default=15.0,
+                   help="a network's training stops after this many minutes")
     p.add_argument("--merge", nargs="+", metavar="REPORT_JSON",
                    help="instead of running: merge these report.json files (same settings, "
                         "e.g. one run per method or per core) into --out, with the tables")

@@ -63,23 +63,40 @@ class PointsNetwork:
         distances (the forward kinematics of every record is training's costliest
         step before the epochs)."""
         net, x, d = cls._scaled(network, number, pairs, x, robot, segment_pairs)
-        return net, net._inputs_of(x, d)
+        return net, net.inputs_of(x, d)
 
     @classmethod
     def _scaled(cls, network: Network | None, number: int, pairs: np.ndarray | None,
                 x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None
                 ) -> tuple[PointsNetwork, np.ndarray, np.ndarray]:
         """The scaled network, x as float64 (N, dim) and its distances (N, D + S)."""
-        points = PointDistances.of_submodel(robot, number, pairs, segment_pairs)
-        empty = cls(network, number, points.pairs, np.zeros(len(points)),
-                    np.ones(len(points)), robot, points.segment_pairs)
+        unscaled = cls.unscaled(number, robot, pairs, segment_pairs)
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
-        d = np.concatenate([empty.distances(x[s:s + CHUNK])
-                            for s in range(0, max(len(x), 1), CHUNK)])
+        d = unscaled.distances_of(x)
+        return unscaled.scaled_by(d, network), x, d
+
+    @classmethod
+    def unscaled(cls, number: int, robot: ICub, pairs: np.ndarray | None = None,
+                 segment_pairs: np.ndarray | None = None) -> PointsNetwork:
+        """No network and no scaling yet (``d_lo = 0``, ``d_hi = 1``): for the distances
+        of records (:meth:`distances_of`), then :meth:`scaled_by` some of them."""
+        points = PointDistances.of_submodel(robot, number, pairs, segment_pairs)
+        return cls(None, number, points.pairs, np.zeros(len(points)),
+                   np.ones(len(points)), robot, points.segment_pairs)
+
+    def scaled_by(self, d: np.ndarray, network: Network | None = None) -> PointsNetwork:
+        """This network's points, scaled on the distances ``d`` (N, D + S) metres of
+        its training records."""
         lo, hi = d.min(axis=0), d.max(axis=0)
         if (hi - lo < 1e-6).any():
             raise ValueError("a point distance is constant over the records; drop its pair")
-        return cls(network, number, points.pairs, lo, hi, robot, points.segment_pairs), x, d
+        return PointsNetwork(network, self.number, self.pairs, lo, hi, self.robot,
+                             self.segment_pairs)
+
+    def distances_of(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`distances` of many records (N, dim), in chunks: (N, D + S) metres."""
+        return np.concatenate([self.distances(x[s:s + CHUNK])
+                               for s in range(0, max(len(x), 1), CHUNK)])
 
     @cached_property
     def points(self) -> PointDistances:
@@ -123,10 +140,10 @@ class PointsNetwork:
         out = np.empty((len(x), self.dim + self.n_distances), dtype=np.float32)
         for s in range(0, len(x), CHUNK):
             part = x[s:s + CHUNK]
-            out[s:s + CHUNK] = self._inputs_of(part, self.distances(part))
+            out[s:s + CHUNK] = self.inputs_of(part, self.distances(part))
         return out
 
-    def _inputs_of(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def inputs_of(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
         """``[x, scaled d]`` (N, dim + D), float32, for features x and their distances d."""
         out = np.empty((len(x), x.shape[1] + self.n_distances), dtype=np.float32)
         out[:, :x.shape[1]] = x

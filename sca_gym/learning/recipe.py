@@ -98,6 +98,13 @@ class Recipe:
         """The named point distances of an nn-points network (None: all 169)."""
         return self.sets[name].get("point_pairs_of", {}).get(str(number))
 
+    def networks(self, name: str) -> dict[str, dict]:
+        """{"K": {"method", "hidden", "point_pairs"}}: set ``name``'s network of each of
+        its trained submodels (``sca-gym report --recipe`` runs Table VI on them)."""
+        return {str(k): {"method": self.method(name, k), "hidden": list(self.hidden(name, k)),
+                         "point_pairs": self.point_pairs(name, k)}
+                for k in self.sets[name]["submodels"]}
+
     def tested(self) -> list[int]:
         """Submodels with held-out sets: the trained ones and the mirrored ones."""
         return sorted({k for spec in self.sets.values()

@@ -7,6 +7,11 @@ is reported; the budgeted RBF expansion, like the paper's CPSP, on all of it) an
 scored on the test part. Reported: mean and standard deviation of accuracy, TPR, TNR,
 TN, TP, FN, FP (negative = collided), parameters, training time and evaluation time,
 beside the paper's figures.
+
+The networks are the paper's 50-30-10 on joints unless ``networks`` names another per
+submodel, as a recipe's model set does (:meth:`sca_gym.learning.recipe.Recipe.networks`):
+its widths, and for ``nn-points`` the point distances, scaled on each split's training
+part alone.
 """
 
 from __future__ import annotations
@@ -33,19 +38,30 @@ _TABLES = {"nn": ("VI", paper.TABLE_VI), "svm": ("IV", paper.TABLE_IV),
 
 
 def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dict | None,
-         config: TrainConfig):
+         config: TrainConfig, points: tuple | None = None):
+    """One split: train on ``train``, score on ``test``. ``points``: an nn-points
+    network's unscaled :class:`PointsNetwork` and the distances (N, D + S) of all rows."""
     t = time.perf_counter()
+    fit_rows, fit_x = train, x[train]
     if method == "nn":
-        model, _ = train_network(x[train], y[train], TrainConfig(**{**config.to_dict(),
-                                                                     "seed": seed}))
-        fit_rows = train
+        config = TrainConfig(**{**config.to_dict(), "seed": seed})
+        if points is None:
+            model, _ = train_network(fit_x, y[train], config)
+            network = model
+        else:  # scaled on the training rows; their inputs stay known for the accuracy
+            unscaled, d = points
+            model = unscaled.scaled_by(d[train])
+            fit_x = model.inputs_of(fit_x, d[train])
+            model.network, _ = train_network(fit_x, y[train], config)
+            network = model.network
     else:  # the SVM on a subset (its cost grows ~n^2); the budgeted one on all rows
         fit_rows = train[:kernel_size] if method == "svm" else train
         model, _ = fit_kernel(method, x[fit_rows], y[fit_rows], hyper["C"], hyper["gamma"],
                               seed)
+        network, fit_x = model, x[fit_rows]
     seconds = time.perf_counter() - t
     m = confusion(y[test], model.gamma(x[test]))
-    m["train_accuracy"] = confusion(y[fit_rows], model.gamma(x[fit_rows]))["accuracy"]
+    m["train_accuracy"] = confusion(y[fit_rows], network.gamma(fit_x))["accuracy"]
     m.update({"train_seconds": seconds, "train_samples": int(len(fit_rows)),
               "n_parameters": model.n_parameters,
               "eval_ms_per_posture": 1e3 * median_eval_seconds(model.gamma, x[test])})
@@ -54,9 +70,11 @@ def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dic
     return m
 
 
-def _settings(repetitions, test_size, kernel_size, margin, config) -> dict:
+def _settings(repetitions, test_size, kernel_size, margin, config, networks) -> dict:
     settings = {"repetitions": repetitions, "test_size": test_size,
                 "kernel_size": kernel_size, "margin": margin, "train_config": config.to_dict()}
+    if networks is not None:  # absent for the paper's networks: older reports compare
+        settings["networks"] = networks
     return json.loads(json.dumps(settings))  # as it reads back from report.json
 
 
@@ -88,9 +106,14 @@ def _summarise(reps: list[dict]) -> dict:
 def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                repetitions: int = 5, test_size: int = 30000, kernel_size: int = 20000,
                submodels: tuple[int, ...] | None = None, margin: float | None = None,
-               config: TrainConfig | None = None) -> dict:
+               config: TrainConfig | None = None, networks: dict | None = None,
+               folders: dict[int, str] | None = None) -> dict:
     """Run the protocol on ``data_root/smNN`` datasets; write ``report.json`` and
     ``tables.md`` to ``out_dir``; return the results.
+
+    ``networks``: {"K": {"method": "nn" | "nn-points", "hidden": widths, "point_pairs":
+    names | None}} for submodel K's network (default: the paper's); ``folders``: {K:
+    dataset folder} instead of ``data_root/smNN``.
 
     ``report.json`` is rewritten after every repetition, and a rerun into the same
     folder with the same settings resumes: finished repetitions are kept, not redone."""
@@ -101,12 +124,13 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
     numbers = submodels or tuple(sm.number for sm in SUBMODELS)
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "report.json")
-    results = _resume(path, _settings(repetitions, test_size, kernel_size, margin, config))
+    results = _resume(path, _settings(repetitions, test_size, kernel_size, margin, config,
+                                      networks))
     for k in numbers:
         entry = results["submodels"].setdefault(str(k), {})
         if all(len(entry.get(m, {}).get("runs", ())) == repetitions for m in methods):
             continue
-        data = load_dataset(os.path.join(data_root, f"sm{k:02d}"))
+        data = load_dataset((folders or {}).get(k) or os.path.join(data_root, f"sm{k:02d}"))
         y = data.collided(margin)
         x = data.features
         if len(x) <= test_size:
@@ -116,6 +140,13 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
             raise ValueError(f"submodel {k}: {path} was computed on {entry['records']} "
                              f"records, the dataset now has {len(x)}; pass another --out")
         entry["dim"] = x.shape[1]
+        spec = (networks or {}).get(str(k), {})
+        config_k = TrainConfig(**{**config.to_dict(), "hidden": tuple(spec["hidden"])}
+                               ) if "hidden" in spec else config
+        points = None
+        if "nn" in methods and spec.get("method", "nn") == "nn-points":
+            points = _unscaled_points(k, data, spec.get("point_pairs"))
+            points = points, points.distances_of(x)
         for method in methods:
             hyper = None
             if method != "nn":
@@ -126,11 +157,26 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                           leave=False):
                 perm = np.random.default_rng(r).permutation(len(x))
                 reps.append(_one(method, x, y, perm[test_size:], perm[:test_size], r,
-                                 kernel_size, hyper, config))
+                                 kernel_size, hyper, config_k,
+                                 points if method == "nn" else None))
                 entry[method] = _summarise(reps)
                 write_json(results, path)
     write_text(tables_markdown(results, methods), os.path.join(out_dir, "tables.md"))
     return results
+
+
+def _unscaled_points(number: int, data, names: list[str] | None):
+    """The unscaled :class:`PointsNetwork` of submodel ``number`` with the named
+    distances (None: all point pairs), for the robot the dataset was drawn from."""
+    from ..link_points import PointDistances
+    from ..robot import ICub
+    from .points_network import PointsNetwork
+
+    robot = ICub(data.config.robot)
+    if names is None:
+        return PointsNetwork.unscaled(number, robot)
+    named = PointDistances.named(robot, number, list(names))
+    return PointsNetwork.unscaled(number, robot, named.pairs, named.segment_pairs)
 
 
 def merge_reports(paths: list[str], out_dir: str) -> dict:
