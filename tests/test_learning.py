@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sca_gym.cli import main
-from sca_gym.dataset import DatasetConfig, generate_dataset, load_dataset
+from sca_gym.dataset import DatasetConfig, generate_dataset, load_dataset, pack_dataset
 from sca_gym.learning import (
     Network,
     TrainConfig,
@@ -253,7 +253,7 @@ def test_report_runs_the_protocol_and_writes_tables(tmp_path):
     assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2  # not comparable
 
 
-def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path):
+def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
     # Table VI of a model set: each split trains the set's network (here submodel 8 on
     # joints and three point distances, scaled on the split's training rows), exactly
     # as a network trained by hand on that split.
@@ -263,7 +263,8 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path):
 
     pairs = ["l_foot:0|r_foot:0", "l_ankle_1|r_ankle_1", "l_upper_leg|r_foot:7"]
     recipe = {"train": {"size": 400, "seed": 0, "chunk_size": 200},
-              "tests": {}, "sets": {"nn-1cm": {"margin": 0.01, "submodels": [8],
+              "tests": {"uniform": {"size": 300, "seed": 5, "uniform": True}},
+              "sets": {"nn-1cm": {"margin": 0.01, "submodels": [8],
                                                "hidden": [8, 4],
                                                "method_of": {"8": "nn-points"},
                                                "point_pairs_of": {"8": pairs}}}}
@@ -275,6 +276,12 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path):
     out = str(tmp_path / "report")
     argv = ["report", "--recipe", str(path), "--set", "nn-1cm", "--data-root", str(root),
             "--out", out, "--repetitions", "2", "--test-size", "100", "--max-epochs", "3"]
+    assert main(argv) == 2  # its held-out sets are not made yet
+    held = tmp_path / "testsets" / "sm08-uniform.npz"
+    held.parent.mkdir()
+    generate_dataset(DatasetConfig(submodel=8, size=300, seed=5, ratios=None),
+                     str(root / "uniform"), log=lambda m: None)
+    pack_dataset(load_dataset(str(root / "uniform")), str(held))
     assert main(argv) == 0
     report = json.load(open(f"{out}/report.json"))
     assert report["networks"]["8"]["point_pairs"] == pairs and report["margin"] == 0.01
@@ -292,12 +299,22 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path):
                                    TrainConfig(seed=1, hidden=(8, 4), max_epochs=3))
     gamma = net.gamma(data.features[test])
     assert run["accuracy"] == pytest.approx(np.mean((gamma <= 0) == y[test]), abs=1e-12)
+    uniform = load_dataset(str(held))
+    agree = (net.gamma(uniform.features) <= 0) == uniform.collided(0.01)
+    assert run["uniform_accuracy"] == pytest.approx(np.mean(agree), abs=1e-12)
+    assert "held-out sets" in open(f"{out}/tables.md").read()
     assert run["n_parameters"] == (12 + 3) * 8 + 8 + 8 * 4 + 4 + 4 * 2 + 2 + 2 * 3
 
     recipe["sets"]["nn-1cm"]["point_pairs_of"]["8"] = pairs[:2]  # not mixed in
     path.write_text(json.dumps(recipe))
     assert main(argv) == 2
     assert main([*argv, "--methods", "svm"]) == 2  # a set's Table VI is of networks
+    generate_dataset(DatasetConfig(submodel=8, size=100, seed=5, ratios=None,
+                                   geometry="paper"), str(root / "paper"), log=lambda m: None)
+    pack_dataset(load_dataset(str(root / "paper")), str(held))
+    elsewhere = [str(tmp_path / "other") if a == out else a for a in argv]
+    assert main(elsewhere) == 2  # a held-out set of another geometry
+    assert "geometry 'paper'" in capsys.readouterr().err
 
 
 def test_centring_is_folded_exactly_into_the_first_layer(data):

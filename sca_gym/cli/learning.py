@@ -152,11 +152,21 @@ def cmd_report(args: argparse.Namespace) -> int:
 
             torch.set_num_threads(recipe.torch_threads)
         root = args.data_root or "data"
+        tests = os.path.join(args.held_out or recipe.root, "testsets" + (
+            "" if recipe.geometry == "exact" else f"-{recipe.geometry}"))
+        held_out = {k: {kind: os.path.join(tests, f"sm{k:02d}-{kind}.npz")
+                        for kind in recipe.tests} for k in numbers}
+        missing = [p for sets in held_out.values() for p in sets.values()
+                   if not os.path.exists(p)]
+        if missing:
+            raise ValueError(f"no held-out set {missing[0]}: `sca-gym rebuild --recipe "
+                             f"{args.recipe}` makes them, or pass --held-out")
         run_report(root, args.out, methods=("nn",), repetitions=args.repetitions,
                    test_size=args.test_size, submodels=numbers,
                    margin=spec["margin"] if args.margin is None else args.margin,
                    config=config, networks=recipe.networks(args.set),
-                   folders={k: recipe.train_folder(root, k, args.set) for k in numbers})
+                   folders={k: recipe.train_folder(root, k, args.set) for k in numbers},
+                   held_out=held_out)
     else:
         run_report(args.data_root or "data/train", args.out,
                    methods=tuple(args.methods or METHODS),
@@ -383,6 +393,10 @@ def register(sub) -> None:
     p.add_argument("--recipe", help="Table VI of a recipe's model set instead: its networks "
                    "(widths, point distances), datasets and margin (with --set)")
     p.add_argument("--set", help="the recipe's model set (e.g. nn-paper)")
+    p.add_argument("--held-out", metavar="FOLDER",
+                   help="with --recipe: where its held-out sets are, each split's networks "
+                        "are scored on them too (default: the recipe's folder, as `sca-gym "
+                        "rebuild` puts them: FOLDER/testsets[-GEOMETRY]/smNN-KIND.npz)")
     p.add_argument("--repetitions", type=int, default=5)
     p.add_argument("--test-size", type=int, default=30000)
     p.add_argument("--kernel-size", type=int, default=20000,

@@ -33,14 +33,16 @@ from .metrics import confusion
 from .train import TrainConfig, train_network
 
 METHODS = ("nn", "svm", "sparse-svm")
+HELD_OUT_KEYS = ("accuracy", "TPR", "TNR")  #: a split's scores on a held-out set
 _TABLES = {"nn": ("VI", paper.TABLE_VI), "svm": ("IV", paper.TABLE_IV),
            "sparse-svm": ("V", paper.TABLE_V)}
 
 
 def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dict | None,
-         config: TrainConfig, points: tuple | None = None):
-    """One split: train on ``train``, score on ``test``. ``points``: an nn-points
-    network's unscaled :class:`PointsNetwork` and the distances (N, D + S) of all rows."""
+         config: TrainConfig, points: tuple | None = None, held_out: dict | None = None):
+    """One split: train on ``train``, score on ``test`` and on each held-out set
+    ``held_out[kind] = (features, collided)`` too. ``points``: an nn-points network's
+    unscaled :class:`PointsNetwork` and the distances (N, D + S) of all rows."""
     t = time.perf_counter()
     fit_rows, fit_x = train, x[train]
     if method == "nn":
@@ -62,6 +64,9 @@ def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dic
     seconds = time.perf_counter() - t
     m = confusion(y[test], model.gamma(x[test]))
     m["train_accuracy"] = confusion(y[fit_rows], network.gamma(fit_x))["accuracy"]
+    for kind, (xh, yh) in (held_out or {}).items():
+        scored = confusion(yh, model.gamma(xh))
+        m.update({f"{kind}_{key}": scored[key] for key in HELD_OUT_KEYS})
     m.update({"train_seconds": seconds, "train_samples": int(len(fit_rows)),
               "n_parameters": model.n_parameters,
               "eval_ms_per_posture": 1e3 * median_eval_seconds(model.gamma, x[test])})
@@ -70,11 +75,14 @@ def _one(method: str, x, y, train, test, seed: int, kernel_size: int, hyper: dic
     return m
 
 
-def _settings(repetitions, test_size, kernel_size, margin, config, networks) -> dict:
+def _settings(repetitions, test_size, kernel_size, margin, config, networks,
+              held_out) -> dict:
     settings = {"repetitions": repetitions, "test_size": test_size,
                 "kernel_size": kernel_size, "margin": margin, "train_config": config.to_dict()}
     if networks is not None:  # absent for the paper's networks: older reports compare
         settings["networks"] = networks
+    if held_out:
+        settings["held_out"] = sorted({kind for sets in held_out.values() for kind in sets})
     return json.loads(json.dumps(settings))  # as it reads back from report.json
 
 
@@ -107,13 +115,16 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                repetitions: int = 5, test_size: int = 30000, kernel_size: int = 20000,
                submodels: tuple[int, ...] | None = None, margin: float | None = None,
                config: TrainConfig | None = None, networks: dict | None = None,
-               folders: dict[int, str] | None = None) -> dict:
+               folders: dict[int, str] | None = None,
+               held_out: dict[int, dict[str, str]] | None = None) -> dict:
     """Run the protocol on ``data_root/smNN`` datasets; write ``report.json`` and
     ``tables.md`` to ``out_dir``; return the results.
 
     ``networks``: {"K": {"method": "nn" | "nn-points", "hidden": widths, "point_pairs":
     names | None}} for submodel K's network (default: the paper's); ``folders``: {K:
-    dataset folder} instead of ``data_root/smNN``.
+    dataset folder} instead of ``data_root/smNN``; ``held_out``: {K: {kind: packed
+    set}}, held-out sets of the same ground truth that each split's model is scored on
+    besides its test part (``<kind>_accuracy``, ``_TPR``, ``_TNR``).
 
     ``report.json`` is rewritten after every repetition, and a rerun into the same
     folder with the same settings resumes: finished repetitions are kept, not redone."""
@@ -125,7 +136,7 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, "report.json")
     results = _resume(path, _settings(repetitions, test_size, kernel_size, margin, config,
-                                      networks))
+                                      networks, held_out))
     for k in numbers:
         entry = results["submodels"].setdefault(str(k), {})
         if all(len(entry.get(m, {}).get("runs", ())) == repetitions for m in methods):
@@ -143,6 +154,8 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
         spec = (networks or {}).get(str(k), {})
         config_k = TrainConfig(**{**config.to_dict(), "hidden": tuple(spec["hidden"])}
                                ) if "hidden" in spec else config
+        held = {kind: _held_out_set(p, data, margin)
+                for kind, p in (held_out or {}).get(k, {}).items()}
         points = None
         if "nn" in methods and spec.get("method", "nn") == "nn-points":
             points = _unscaled_points(k, data, spec.get("point_pairs"))
@@ -158,11 +171,23 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                 perm = np.random.default_rng(r).permutation(len(x))
                 reps.append(_one(method, x, y, perm[test_size:], perm[:test_size], r,
                                  kernel_size, hyper, config_k,
-                                 points if method == "nn" else None))
+                                 points if method == "nn" else None, held))
                 entry[method] = _summarise(reps)
                 write_json(results, path)
     write_text(tables_markdown(results, methods), os.path.join(out_dir, "tables.md"))
     return results
+
+
+def _held_out_set(path: str, data, margin: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Features and collided labels of a held-out set, refused unless it is of the
+    training data's submodel and ground-truth geometry."""
+    held = load_dataset(path)
+    mine, theirs = data.config, held.config
+    if (theirs.submodel, theirs.geometry) != (mine.submodel, mine.geometry):
+        raise ValueError(f"{path} holds submodel {theirs.submodel} in geometry "
+                         f"{theirs.geometry!r}, the training data submodel {mine.submodel} "
+                         f"in {mine.geometry!r}: their scores do not compare")
+    return held.features, held.collided(mine.margin if margin is None else margin)
 
 
 def _unscaled_points(number: int, data, names: list[str] | None):
@@ -216,6 +241,37 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
     return merged
 
 
+def _held_out_table(results: dict, method: str, table, number: str) -> list[str]:
+    """Each split's model on the held-out sets (mean ± std), beside the paper's test
+    figures; the mean over the submodels last."""
+    kinds = results.get("held_out", [])
+    if not kinds:
+        return []
+    lines = [f"### Table {number} ({method}), the splits' models on the held-out sets: "
+             f"ours (mean ± std over {results['repetitions']} splits) / paper's test", "",
+             "| SM | " + " | ".join(f"{kind} {key}" for kind in kinds
+                                    for key in HELD_OUT_KEYS) + " |",
+             "|---|" + "---|" * (len(kinds) * len(HELD_OUT_KEYS))]
+    means = {}
+    for k, entry in results["submodels"].items():
+        if method not in entry:
+            continue
+        mu, sd = entry[method]["mean"], entry[method]["std"]
+        row = paper.paper_row(table, int(k))
+        ref = dict(zip(paper.COLUMNS, row[-7:], strict=True)) if row else {}
+        cells = []
+        for kind in kinds:
+            for key in HELD_OUT_KEYS:
+                name = f"{kind}_{key}"
+                means.setdefault(name, []).append(mu[name])
+                cells.append(f"{mu[name]:.3f} ± {sd[name]:.3f}"
+                             + (f" / {ref[key]:.3f}" if key in ref else ""))
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    lines += ["| mean | " + " | ".join(f"{np.mean(means[f'{kind}_{key}']):.3f}"
+                                       for kind in kinds for key in HELD_OUT_KEYS) + " |", ""]
+    return lines
+
+
 def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
     """Tables IV-VI (per method) and II (summary), ours beside the paper's."""
     lines = []
@@ -242,6 +298,7 @@ def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
                          f"{cell('train_accuracy', ref_train)} | "
                          + " | ".join(cell(c, ref.get(c)) for c in paper.COLUMNS) + " |")
         lines.append("")
+        lines += _held_out_table(results, method, table, number)
     lines += ["### Table II: sums / averages over the ten submodels (ours / paper)", "",
               "| | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
     col = {"nn": 2, "svm": 0, "sparse-svm": 1}
