@@ -158,8 +158,8 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                 for kind, p in (held_out or {}).get(k, {}).items()}
         points = None
         if "nn" in methods and spec.get("method", "nn") == "nn-points":
-            points = _unscaled_points(k, data, spec.get("point_pairs"))
-            points = points, points.distances_of(x)
+            unscaled = _unscaled_points(k, data, spec.get("point_pairs"))
+            points = unscaled, unscaled.distances_of(x)  # once: the splits scale them
         for method in methods:
             hyper = None
             if method != "nn":
