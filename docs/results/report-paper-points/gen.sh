@@ -1,6 +1,6 @@
 #!/bin/bash
-# paper-geometry training sets (recipe-paper options), grown in order; resumable
-cd /work/main
+# paper-geometry training sets with recipe-paper.json's options, grown in order (K:SIZE ...); resumable
+cd "$(dirname "$0")/../../.."  # the repository root
 for spec in "$@"; do
   k=${spec%%:*}; n=${spec##*:}
   .venv/bin/sca-gym dataset --submodel $k --size $n --seed 0 --margin 0.001 --near-band 0.049 \

@@ -1,6 +1,6 @@
 #!/bin/bash
 # Table VI of the nn-paper set, one submodel after another, each waiting for its dataset
-cd /work/main
+cd "$(dirname "$0")/../../.."  # the repository root
 MIN=${MIN:-8}
 for k in "$@"; do
   kk=$(printf %02d $k)
