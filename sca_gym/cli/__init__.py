@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 
-from . import bench, learning, plots, truth
+from . import bench, learning, paper, plots, truth
 from .common import document
 
-AREAS = (truth, learning, plots, bench)  #: in the order ``--help`` lists them
+AREAS = (truth, learning, paper, plots, bench)  #: in the order ``--help`` lists them
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -178,6 +178,48 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
     return results
 
 
+def run_set_report(recipe_path: str, name: str, data_root: str, out_dir: str,
+                   submodels: tuple[int, ...] = (), margin: float | None = None,
+                   held_out_folder: str | None = None, repetitions: int = 5,
+                   test_size: int = 30000, config: TrainConfig | None = None) -> dict:
+    """:func:`run_report` of recipe ``recipe_path``'s model set ``name`` (Table VI of its
+    networks): the set's networks, its datasets under ``data_root`` (as ``sca-gym
+    rebuild`` puts them), its margin (unless ``margin``), and each split scored on the
+    recipe's held-out sets in ``held_out_folder`` (default: the recipe's folder)."""
+    from .recipe import Recipe
+
+    recipe = Recipe.read(recipe_path)
+    if name not in recipe.sets:
+        raise ValueError(f"--set names none of {recipe_path}'s model sets "
+                         f"({', '.join(recipe.sets)})")
+    spec = recipe.sets[name]
+    numbers = tuple(submodels or spec["submodels"])
+    untrained = sorted(set(numbers) - set(spec["submodels"]))
+    if untrained:
+        raise ValueError(f"the set {name} trains no network of submodels {untrained}")
+    extra = [k for k in numbers if recipe.extras(name, k)]
+    if extra:
+        raise ValueError(f"the set {name}'s networks of {extra} train on extra parts "
+                         f"besides their dataset; Table VI splits one dataset")
+    if recipe.torch_threads:  # as the recipe's networks were trained
+        import torch
+
+        torch.set_num_threads(recipe.torch_threads)
+    tests = os.path.join(held_out_folder or recipe.root, "testsets" + (
+        "" if recipe.geometry == "exact" else f"-{recipe.geometry}"))
+    held_out = {k: {kind: os.path.join(tests, f"sm{k:02d}-{kind}.npz")
+                    for kind in recipe.tests} for k in numbers}
+    missing = [p for sets in held_out.values() for p in sets.values() if not os.path.exists(p)]
+    if missing:
+        raise ValueError(f"no held-out set {missing[0]}: `sca-gym rebuild --recipe "
+                         f"{recipe_path}` makes them, or pass --held-out")
+    return run_report(data_root, out_dir, methods=("nn",), repetitions=repetitions,
+                      test_size=test_size, submodels=numbers,
+                      margin=spec["margin"] if margin is None else margin, config=config,
+                      networks=recipe.networks(name), held_out=held_out,
+                      folders={k: recipe.train_folder(data_root, k, name) for k in numbers})
+
+
 def _held_out_set(path: str, data, margin: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Features and collided labels of a held-out set, refused unless it is of the
     training data's submodel and ground-truth geometry."""
