@@ -283,6 +283,25 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
     return merged
 
 
+def _method_rows(results: dict, method: str, table):
+    """(submodel, entry, mean, std, the paper's row or None) of each submodel that
+    ``method`` ran on."""
+    for k, entry in results["submodels"].items():
+        if method in entry:
+            yield (k, entry, entry[method]["mean"], entry[method]["std"],
+                   paper.paper_row(table, int(k)))
+
+
+def _reference(row) -> dict:
+    """The paper's figures of a table row by column name ({} without a row)."""
+    return dict(zip(paper.COLUMNS, row[-7:], strict=True)) if row else {}
+
+
+def _cell(mu: dict, sd: dict, key: str, ref: float | None = None) -> str:
+    """``mean ± std`` of ``key``, then `` / paper`` where the paper has it."""
+    return f"{mu[key]:.3f} ± {sd[key]:.3f}" + (f" / {ref:.3f}" if ref is not None else "")
+
+
 def _held_out_table(results: dict, method: str, table, number: str) -> list[str]:
     """Each split's model on the held-out sets (mean ± std), beside the paper's test
     figures; the mean over the submodels last."""
@@ -295,19 +314,14 @@ def _held_out_table(results: dict, method: str, table, number: str) -> list[str]
                                     for key in HELD_OUT_KEYS) + " |",
              "|---|" + "---|" * (len(kinds) * len(HELD_OUT_KEYS))]
     means = {}
-    for k, entry in results["submodels"].items():
-        if method not in entry:
-            continue
-        mu, sd = entry[method]["mean"], entry[method]["std"]
-        row = paper.paper_row(table, int(k))
-        ref = dict(zip(paper.COLUMNS, row[-7:], strict=True)) if row else {}
+    for k, _, mu, sd, row in _method_rows(results, method, table):
+        ref = _reference(row)
         cells = []
         for kind in kinds:
             for key in HELD_OUT_KEYS:
                 name = f"{kind}_{key}"
                 means.setdefault(name, []).append(mu[name])
-                cells.append(f"{mu[name]:.3f} ± {sd[name]:.3f}"
-                             + (f" / {ref[key]:.3f}" if key in ref else ""))
+                cells.append(_cell(mu, sd, name, ref.get(key)))
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
     lines += ["| mean | " + " | ".join(f"{np.mean(means[f'{kind}_{key}']):.3f}"
                                        for kind in kinds for key in HELD_OUT_KEYS) + " |", ""]
@@ -323,22 +337,13 @@ def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
                   f"{results['repetitions']} splits) / paper", "",
                   "| SM | dim | train rows | params | train s | train acc | test acc | TPR "
                   "| TNR | TN | TP | FN | FP |", "|" + "---|" * 13]
-        for k, entry in results["submodels"].items():
-            if method not in entry:
-                continue
-            mu, sd = entry[method]["mean"], entry[method]["std"]
-            row = paper.paper_row(table, int(k))
-            ref = dict(zip(paper.COLUMNS, row[-7:], strict=True)) if row else {}
-            ref_train = row[-8] if row else None
-
-            def cell(key, r=None, mu=mu, sd=sd):
-                s = f"{mu[key]:.3f} ± {sd[key]:.3f}"
-                return s + (f" / {r:.3f}" if r is not None else "")
-
+        for k, entry, mu, sd, row in _method_rows(results, method, table):
+            ref = _reference(row)
             lines.append(f"| {k} | {entry['dim']} | {mu['train_samples']:.0f} | "
                          f"{mu['n_parameters']:.0f} | {mu['train_seconds']:.0f} | "
-                         f"{cell('train_accuracy', ref_train)} | "
-                         + " | ".join(cell(c, ref.get(c)) for c in paper.COLUMNS) + " |")
+                         f"{_cell(mu, sd, 'train_accuracy', row[-8] if row else None)} | "
+                         + " | ".join(_cell(mu, sd, c, ref.get(c)) for c in paper.COLUMNS)
+                         + " |")
         lines.append("")
         lines += _held_out_table(results, method, table, number)
     lines += ["### Table II: sums / averages over the ten submodels (ours / paper)", "",
