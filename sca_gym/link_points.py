@@ -72,20 +72,26 @@ class LimbSegment:
     p1: tuple[float, float, float]
 
 
-#: limb points per (robot hash, side, kind): fixed by the URDF and meshes, and each
-#: Boundary.load asks for them (a distal link's mesh read costs ~0.4 s)
-_LIMB_POINTS: dict[tuple[str, str, str], tuple[LimbPoint, ...]] = {}
+#: limb points per (robot hash, side, kind, geometry): fixed by the URDF and meshes, and
+#: each Boundary.load asks for them (a distal link's mesh read costs ~0.4 s)
+_LIMB_POINTS: dict[tuple[str, str, str, str], tuple[LimbPoint, ...]] = {}
 
 
-def limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
-    """The 13 points of one limb (see the module docstring), in that order."""
-    key = (robot.model_hash, side, kind)
+def limb_points(robot: ICub, side: str, kind: str, geometry: str = "exact"
+                ) -> tuple[LimbPoint, ...]:
+    """The 13 points of one limb (see the module docstring), in that order. The distal
+    link's corners and segment are those of its collision shape in the ground-truth
+    ``geometry`` (:data:`sca_gym.geometry.GEOMETRIES`): in ``paper`` the hands are palm
+    boxes, 6.5 x 2.4 x 6.9 cm against 15.9 x 5.1 x 13.4 cm for the mesh's bounding box,
+    so that the corners of the mesh's box lie up to ~8 cm off the shape that collides."""
+    key = (robot.model_hash, side, kind, geometry)
     if key not in _LIMB_POINTS:
-        _LIMB_POINTS[key] = _limb_points(robot, side, kind)
+        _LIMB_POINTS[key] = _limb_points(robot, side, kind, geometry)
     return _LIMB_POINTS[key]
 
 
-def _limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
+def _limb_points(robot: ICub, side: str, kind: str, geometry: str
+                 ) -> tuple[LimbPoint, ...]:
     from .geometry import load_link_geometry
 
     origins, mids, distal = LIMBS[kind]
@@ -98,7 +104,7 @@ def _limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
         points.append(LimbPoint(f"{side}_{a}-{b}", f"{side}_{a}",
                                 tuple(float(v) for v in 0.5 * rel)))
     link = f"{side}_{distal}"
-    v = load_link_geometry(robot, links=[link])[link].vertices
+    v = load_link_geometry(robot, geometry, links=[link])[link].vertices
     lo, hi = v.min(axis=0), v.max(axis=0)
     for c in range(8):
         corner = [hi[axis] if c >> (2 - axis) & 1 else lo[axis] for axis in range(3)]
@@ -107,17 +113,19 @@ def _limb_points(robot: ICub, side: str, kind: str) -> tuple[LimbPoint, ...]:
     return tuple(points)
 
 
-_LIMB_SEGMENTS: dict[tuple[str, str, str], tuple[LimbSegment, ...]] = {}
+_LIMB_SEGMENTS: dict[tuple[str, str, str, str], tuple[LimbSegment, ...]] = {}
 
 
-def limb_segments(robot: ICub, side: str, kind: str) -> tuple[LimbSegment, ...]:
-    """The 3 segments of one limb (see the module docstring), proximal first."""
-    key = (robot.model_hash, side, kind)
+def limb_segments(robot: ICub, side: str, kind: str, geometry: str = "exact"
+                  ) -> tuple[LimbSegment, ...]:
+    """The 3 segments of one limb (see the module docstring), proximal first, of its
+    links' collision shapes in ``geometry`` (:func:`limb_points`)."""
+    key = (robot.model_hash, side, kind, geometry)
     if key not in _LIMB_SEGMENTS:
         from .geometry import load_link_geometry
 
         links = [f"{side}_{n}" for n in SEGMENT_LINKS[kind]]
-        meshes = load_link_geometry(robot, links=links)
+        meshes = load_link_geometry(robot, geometry, links=links)
         _LIMB_SEGMENTS[key] = tuple(_axis(link, meshes[link].vertices) for link in links)
     return _LIMB_SEGMENTS[key]
 
@@ -186,32 +194,36 @@ class PointDistances:
 
     @classmethod
     def of_submodel(cls, robot: ICub, number: int, pairs: np.ndarray | None = None,
-                    segment_pairs: np.ndarray | None = None) -> PointDistances:
+                    segment_pairs: np.ndarray | None = None, geometry: str = "exact"
+                    ) -> PointDistances:
         """For a limb-versus-limb submodel; ``pairs`` default to all 13 x 13 points,
         ``segment_pairs`` to none. The limbs' segments are there either way: the fused
         kernels' limb chains carry their ends, so that the chain of a limb is one,
-        shared by every network that reads it, whichever pairs each reads."""
+        shared by every network that reads it, whichever pairs each reads. The points
+        are on the links' collision shapes in ``geometry`` (:func:`limb_points`)."""
         sm = submodel(number)
         if any(g not in GROUP_LIMB for g in sm.link_groups):
             raise ValueError(f"submodel {number} checks {sm.link_groups}: points are "
                              f"defined for limb-versus-limb submodels only")
-        a, b = (limb_points(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
+        a, b = (limb_points(robot, *GROUP_LIMB[g], geometry) for g in sm.link_groups)
         if pairs is None:
             pairs = np.array([(i, j) for i in range(len(a)) for j in range(len(b))])
-        sa, sb = (limb_segments(robot, *GROUP_LIMB[g]) for g in sm.link_groups)
+        sa, sb = (limb_segments(robot, *GROUP_LIMB[g], geometry) for g in sm.link_groups)
         pairs = _indices(pairs, len(a), len(b), "point")
         segment_pairs = _indices(np.zeros((0, 2)) if segment_pairs is None else
                                  segment_pairs, len(sa), len(sb), "segment")
         return cls(a, b, pairs, sa, sb, segment_pairs)
 
     @classmethod
-    def named(cls, robot: ICub, number: int, names: list[str]) -> PointDistances:
+    def named(cls, robot: ICub, number: int, names: list[str], geometry: str = "exact"
+              ) -> PointDistances:
         """For a submodel, the pairs named ``"<point of a>|<point of b>"`` or
-        ``"<segment of a>|<segment of b>"`` (:attr:`names`), points first."""
-        every = cls.of_submodel(robot, number)
+        ``"<segment of a>|<segment of b>"`` (:attr:`names`), points first, on the
+        collision shapes of ``geometry``."""
+        every = cls.of_submodel(robot, number, geometry=geometry)
         n = len(SEGMENT_LINKS["arm"])
         segments = cls.of_submodel(robot, number, pairs=np.zeros((0, 2)), segment_pairs=[
-            (i, j) for i in range(n) for j in range(n)])
+            (i, j) for i in range(n) for j in range(n)], geometry=geometry)
         index = {name: i for i, name in enumerate(every.names)}
         seg_index = {name: i for i, name in enumerate(segments.names)}
         unknown = [m for m in names if m not in index and m not in seg_index]

@@ -308,3 +308,46 @@ def test_batch_and_torch_paths(networks, robot):
     np.testing.assert_allclose(tgrad, grad, atol=1e-10)
     assert ((tgrad == 0) == (grad == 0)).all()
     assert tb.gamma_and_grad(q64[:0])[1].shape == (0, 10, 29)
+
+
+def test_points_sit_on_the_hands_that_collide_in_the_paper_geometry(robot, tmp_path):
+    """In the ``paper`` geometry the hands are palm boxes: a points network of that
+    ground truth reads the palm box's corners and axis, its card says so, and the model
+    file and the fused kernel read the same points back; the legs are unchanged."""
+    from sca_gym.boundary.boundary import models_folder
+    from sca_gym.geometry import load_link_geometry
+    from sca_gym.link_points import limb_segments
+
+    palm = load_link_geometry(robot, "paper", links=["l_hand"])["l_hand"].vertices
+    corners = np.array([p.local for p in limb_points(robot, "l", "arm", "paper")[5:]])
+    np.testing.assert_allclose(corners.min(0), palm.min(0), atol=1e-12)
+    np.testing.assert_allclose(corners.max(0), palm.max(0), atol=1e-12)
+    mesh = np.array([p.local for p in limb_points(robot, "l", "arm")[5:]])
+    assert (mesh.max(0) - mesh.min(0)).prod() > 5 * (palm.max(0) - palm.min(0)).prod()
+    assert limb_points(robot, "l", "arm", "paper")[:5] == limb_points(robot, "l", "arm")[:5]
+    assert limb_points(robot, "l", "leg", "paper") == limb_points(robot, "l", "leg")
+    axis = limb_segments(robot, "l", "arm", "paper")[2]  # the hand's
+    ends = np.array([axis.p0, axis.p1])
+    assert ((palm.min(0) - 1e-9 <= ends) & (ends <= palm.max(0) + 1e-9)).all()
+    # a network on the palm points, in a copy of the paper set
+    rng = np.random.default_rng(5)
+    pairs = PointDistances.of_submodel(robot, 2).pairs[:20]
+    x = rng.random((400, submodel(2).dim))
+    net = PointsNetwork.scaled_on(_network(submodel(2).dim + 21, rng), 2, pairs, x, robot,
+                                  [(2, 2)], "paper")
+    exact = PointsNetwork.scaled_on(net.network, 2, pairs, x, robot, [(2, 2)])
+    assert not np.allclose(net.distances(x), exact.distances(x))
+    folder = tmp_path / "nn-paper"
+    shutil.copytree(models_folder(margin="paper"), folder)
+    card = make_card(robot, 2, 0.001, 0.05, "nn-points", net)
+    assert card["architecture"]["points_geometry"] == "paper"
+    assert "points_geometry" not in make_card(robot, 2, 0.001, 0.05, "nn-points",
+                                              exact)["architecture"]
+    card["ground_truth"] = {"geometry": "paper"}
+    BoundaryModel(net, card).save(str(folder))
+    model = load_model(str(folder), 2, robot)
+    assert model.network.geometry == "paper"
+    np.testing.assert_allclose(model.gamma(x[:50]), net.gamma(x[:50]))
+    b = Boundary.load(str(folder), robot=robot)
+    q = robot.sample(3, 11)
+    np.testing.assert_allclose(b.gamma(q)[:, 1], net.gamma(_features(robot, 2, q)), atol=1e-5)

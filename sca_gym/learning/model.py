@@ -109,6 +109,8 @@ def make_card(robot: ICub, number: int, margin: float, near: float, method: str,
             architecture["input"] += (", then (d - distance_lo) / (distance_hi - "
                                       "distance_lo) of the point distances d in metres")
             architecture["point_pairs"] = network.points.names
+            if network.geometry != "exact":  # cards before it was recorded: exact
+                architecture["points_geometry"] = network.geometry
     else:
         architecture = {"kind": "RBF expansion sum_i a_i exp(-g |x - c_i|^2) + b",
                         "centres": len(network.coef), "g": network.gamma_rbf,
@@ -185,7 +187,9 @@ def load_model(folder: str, number: int, robot: ICub | None = None) -> BoundaryM
                          f"differs: another model's file copied over it?); restore it or "
                          "retrain the model")
     try:
-        network = (PointsNetwork.from_arrays(arrays, number, robot)
+        network = (PointsNetwork.from_arrays(
+                       arrays, number, robot,
+                       card["architecture"].get("points_geometry", "exact"))
                    if card["method"] == "nn-points" else
                    METHODS[card["method"]].from_arrays(arrays))
     except (ValueError, KeyError) as exc:

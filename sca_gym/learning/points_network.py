@@ -18,6 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..geometry import check_geometry
 from ..link_points import PointDistances
 from ..robot import ICub
 from ..submodels import submodel
@@ -37,6 +38,9 @@ class PointsNetwork:
         pairs: (D, 2) point pairs (:class:`~sca_gym.link_points.PointDistances`).
         d_lo, d_hi: (D + S,) metres, the scaling of the distances.
         segment_pairs: (S, 2) segment pairs, after the point pairs in the inputs.
+        geometry: the ground-truth geometry whose collision shapes carry the points
+            (:func:`sca_gym.link_points.limb_points`; the model card's
+            ``architecture.points_geometry``, "exact" where it names none).
     """
 
     network: Network
@@ -46,43 +50,45 @@ class PointsNetwork:
     d_hi: np.ndarray
     robot: ICub | None = None
     segment_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    geometry: str = "exact"
 
     @classmethod
     def scaled_on(cls, network: Network | None, number: int, pairs: np.ndarray | None,
-                  x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None = None
-                  ) -> PointsNetwork:
+                  x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None = None,
+                  geometry: str = "exact") -> PointsNetwork:
         """With the scaling of the distances measured on features ``x`` (N, dim)."""
-        return cls._scaled(network, number, pairs, x, robot, segment_pairs)[0]
+        return cls._scaled(network, number, pairs, x, robot, segment_pairs, geometry)[0]
 
     @classmethod
     def scaled_with_inputs(cls, network: Network | None, number: int,
                            pairs: np.ndarray | None, x: np.ndarray, robot: ICub,
-                           segment_pairs: np.ndarray | None = None
-                           ) -> tuple[PointsNetwork, np.ndarray]:
+                           segment_pairs: np.ndarray | None = None,
+                           geometry: str = "exact") -> tuple[PointsNetwork, np.ndarray]:
         """:meth:`scaled_on` and its :meth:`inputs` at ``x``, from one pass of the
         distances (the forward kinematics of every record is training's costliest
         step before the epochs)."""
-        net, x, d = cls._scaled(network, number, pairs, x, robot, segment_pairs)
+        net, x, d = cls._scaled(network, number, pairs, x, robot, segment_pairs, geometry)
         return net, net.inputs_of(x, d)
 
     @classmethod
     def _scaled(cls, network: Network | None, number: int, pairs: np.ndarray | None,
-                x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None
-                ) -> tuple[PointsNetwork, np.ndarray, np.ndarray]:
+                x: np.ndarray, robot: ICub, segment_pairs: np.ndarray | None,
+                geometry: str) -> tuple[PointsNetwork, np.ndarray, np.ndarray]:
         """The scaled network, x as float64 (N, dim) and its distances (N, D + S)."""
-        unscaled = cls.unscaled(number, robot, pairs, segment_pairs)
+        unscaled = cls.unscaled(number, robot, pairs, segment_pairs, geometry)
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         d = unscaled.distances_of(x)
         return unscaled.scaled_by(d, network), x, d
 
     @classmethod
     def unscaled(cls, number: int, robot: ICub, pairs: np.ndarray | None = None,
-                 segment_pairs: np.ndarray | None = None) -> PointsNetwork:
+                 segment_pairs: np.ndarray | None = None, geometry: str = "exact"
+                 ) -> PointsNetwork:
         """No network and no scaling yet (``d_lo = 0``, ``d_hi = 1``): for the distances
         of records (:meth:`distances_of`), then :meth:`scaled_by` some of them."""
-        points = PointDistances.of_submodel(robot, number, pairs, segment_pairs)
+        points = PointDistances.of_submodel(robot, number, pairs, segment_pairs, geometry)
         return cls(None, number, points.pairs, np.zeros(len(points)),
-                   np.ones(len(points)), robot, points.segment_pairs)
+                   np.ones(len(points)), robot, points.segment_pairs, geometry)
 
     def scaled_by(self, d: np.ndarray, network: Network | None = None) -> PointsNetwork:
         """This network's points, scaled on the distances ``d`` (N, D + S) metres of
@@ -91,7 +97,7 @@ class PointsNetwork:
         if (hi - lo < 1e-6).any():
             raise ValueError("a point distance is constant over the records; drop its pair")
         return PointsNetwork(network, self.number, self.pairs, lo, hi, self.robot,
-                             self.segment_pairs)
+                             self.segment_pairs, self.geometry)
 
     def distances_of(self, x: np.ndarray) -> np.ndarray:
         """:meth:`distances` of many records (N, dim), in chunks: (N, D + S) metres."""
@@ -101,7 +107,7 @@ class PointsNetwork:
     @cached_property
     def points(self) -> PointDistances:
         return PointDistances.of_submodel(self._robot, self.number, self.pairs,
-                                          self.segment_pairs)
+                                          self.segment_pairs, self.geometry)
 
     @property
     def _robot(self) -> ICub:
@@ -162,8 +168,8 @@ class PointsNetwork:
                 **segments, "distance_lo": self.d_lo, "distance_hi": self.d_hi}
 
     @classmethod
-    def from_arrays(cls, arrays: dict, number: int, robot: ICub | None = None
-                    ) -> PointsNetwork:
+    def from_arrays(cls, arrays: dict, number: int, robot: ICub | None = None,
+                    geometry: str = "exact") -> PointsNetwork:
         missing = {"point_pairs", "distance_lo", "distance_hi"} - set(arrays)
         if missing:
             raise ValueError(f"a points network needs the arrays {sorted(missing)}")
@@ -181,4 +187,5 @@ class PointsNetwork:
         if network.dim != submodel(number).dim + d:
             raise ValueError(f"the network has {network.dim} inputs, expected "
                              f"{submodel(number).dim} joints + {d} distances")
-        return cls(network, number, pairs, lo, hi, robot, segments)
+        return cls(network, number, pairs, lo, hi, robot, segments,
+                   check_geometry(geometry))

@@ -99,11 +99,17 @@ class Recipe:
         return self.sets[name].get("point_pairs_of", {}).get(str(number))
 
     def networks(self, name: str) -> dict[str, dict]:
-        """{"K": {"method", "hidden", "point_pairs"}}: set ``name``'s network of each of
-        its trained submodels (``sca-gym report --recipe`` runs Table VI on them)."""
-        return {str(k): {"method": self.method(name, k), "hidden": list(self.hidden(name, k)),
-                         "point_pairs": self.point_pairs(name, k)}
-                for k in self.sets[name]["submodels"]}
+        """{"K": {"method", "hidden", "point_pairs"[, "points_geometry"]}}: set ``name``'s
+        network of each of its trained submodels (``sca-gym report --recipe`` runs Table
+        VI on them); a points network's points sit on the recipe geometry's shapes."""
+        out = {}
+        for k in self.sets[name]["submodels"]:
+            method = self.method(name, k)
+            out[str(k)] = {"method": method, "hidden": list(self.hidden(name, k)),
+                           "point_pairs": self.point_pairs(name, k)}
+            if method == "nn-points" and self.geometry != "exact":
+                out[str(k)]["points_geometry"] = self.geometry
+        return out
 
     def tested(self) -> list[int]:
         """Submodels with held-out sets: the trained ones and the mirrored ones."""
@@ -190,15 +196,17 @@ def judges(config, margin: float) -> bool:
 
 
 def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn",
-                pairs: list[str] | None = None) -> bool:
+                pairs: list[str] | None = None, geometry: str = "exact") -> bool:
     if not os.path.exists(card_path):
         return False
     with open(card_path) as fh:
         card = json.load(fh)
     t = card.get("training", {})
-    if method == "nn-points" and pairs is not None and card.get(
-            "architecture", {}).get("point_pairs") != list(pairs):
-        return False
+    architecture = card.get("architecture", {})
+    if method == "nn-points" and (
+            pairs is not None and architecture.get("point_pairs") != list(pairs)
+            or architecture.get("points_geometry", "exact") != geometry):
+        return False  # other distances, or points on other shapes (older cards: exact)
     return (card.get("method") == method
             and t.get("config", {}).get("hidden") == list(config["hidden"])
             and t.get("config", {}).get("seed") == config["seed"]
@@ -282,7 +290,8 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                  max_minutes=float(spec.get("max_minutes", max_minutes)))
             card_path = model_files(target, k)[1]
             method, pairs = recipe.method(name, k), recipe.point_pairs(name, k)
-            if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs):
+            if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs,
+                               recipe.geometry):
                 command = shlex.join(["sca-gym", "train", "--submodel", str(k), "--data", *parts,
                                       "--method", method, "--margin", str(margin), "--hidden",
                                       *map(str, config.hidden),

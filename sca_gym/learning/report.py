@@ -234,16 +234,18 @@ def _held_out_set(path: str, data, margin: float | None) -> tuple[np.ndarray, np
 
 def _unscaled_points(number: int, data, names: list[str] | None):
     """The unscaled :class:`PointsNetwork` of submodel ``number`` with the named
-    distances (None: all point pairs), for the robot the dataset was drawn from."""
+    distances (None: all point pairs), for the robot the dataset was drawn from, on the
+    collision shapes of its geometry (as :func:`sca_gym.learning.train.train_model`)."""
     from ..link_points import PointDistances
     from ..robot import ICub
     from .points_network import PointsNetwork
 
-    robot = ICub(data.config.robot)
+    robot, geometry = ICub(data.config.robot), data.config.geometry
     if names is None:
-        return PointsNetwork.unscaled(number, robot)
-    named = PointDistances.named(robot, number, list(names))
-    return PointsNetwork.unscaled(number, robot, named.pairs, named.segment_pairs)
+        return PointsNetwork.unscaled(number, robot, geometry=geometry)
+    named = PointDistances.named(robot, number, list(names), geometry)
+    return PointsNetwork.unscaled(number, robot, named.pairs, named.segment_pairs,
+                                  geometry)
 
 
 def merge_reports(paths: list[str], out_dir: str) -> dict:

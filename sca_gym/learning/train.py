@@ -336,11 +336,14 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
             from ..link_points import PointDistances
             from .points_network import PointsNetwork
 
+            # the points sit on the collision shapes of the ground truth learned
+            geometry = data.config.geometry
             named = None if point_pairs is None else PointDistances.named(
-                robot, data.config.submodel, list(point_pairs))
+                robot, data.config.submodel, list(point_pairs), geometry)
             wrap, features = PointsNetwork.scaled_with_inputs(
                 None, data.config.submodel, None if named is None else named.pairs,
-                data.features, robot, None if named is None else named.segment_pairs)
+                data.features, robot, None if named is None else named.segment_pairs,
+                geometry)
         if ckpt is not None:
             if fresh and os.path.exists(ckpt):
                 os.remove(ckpt)
