@@ -304,6 +304,21 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
     assert run["uniform_accuracy"] == pytest.approx(np.mean(agree), abs=1e-12)
     assert "held-out sets" in open(f"{out}/tables.md").read()
     assert run["n_parameters"] == (12 + 3) * 8 + 8 + 8 * 4 + 4 + 4 * 2 + 2 + 2 * 3
+    # A later run of another submodel, under a recipe whose network of 8 has changed
+    # since, merges with this one, each row under its own network; 8 under two does not.
+    changed = {**report["networks"]["8"], "point_pairs": pairs[:2]}
+    later = {**report, "networks": {"8": changed, "9": {"method": "nn", "hidden": [4]}},
+             "submodels": {"9": report["submodels"]["8"]}}
+    parts = [f"{out}/report.json", str(tmp_path / "later.json")]
+    json.dump(later, open(parts[1], "w"))
+    merged_dir = str(tmp_path / "merged")
+    assert main(["report", "--merge", *parts, "--out", merged_dir]) == 0
+    merged = json.load(open(f"{merged_dir}/report.json"))
+    assert merged["networks"] == {"8": report["networks"]["8"], "9": {"method": "nn",
+                                                                      "hidden": [4]}}
+    json.dump({**later, "submodels": {"8": report["submodels"]["8"]}}, open(parts[1], "w"))
+    assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2
+    assert "another network" in capsys.readouterr().err
 
     recipe["sets"]["nn-1cm"]["point_pairs_of"]["8"] = pairs[:2]  # not mixed in
     path.write_text(json.dumps(recipe))

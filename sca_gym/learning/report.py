@@ -253,14 +253,20 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
     protocol split over cores or runs: one run per method or per submodel range);
     write ``report.json`` and ``tables.md`` (with every method found) to ``out_dir``.
 
+    A recipe set's reports record its networks (``networks``); they need to agree only
+    on the submodels each file holds, so that a submodel re-run with another network
+    merges with the others' earlier runs, its row under its own network.
+
     Raises ValueError on differing settings, or on a submodel and method present in two
     files with different runs."""
     merged: dict | None = None
+    networks: dict = {}
     for path in paths:
         results = read_json(path, "")
         if results is None:
             raise ValueError(f"{path}: no such report")
         settings = {k: v for k, v in results.items() if k != "submodels"}
+        settings["networks"] = "networks" in results  # (compared below, per submodel)
         if merged is None:
             first = settings
             merged = {**settings, "submodels": {}}
@@ -268,6 +274,12 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
             diff = _differing(settings, first)
             raise ValueError(f"{path} was run with other settings than {paths[0]} "
                              f"({', '.join(diff)} differ): its results are not comparable")
+        for k in results["submodels"] if "networks" in results else ():
+            spec = results["networks"].get(k)
+            if k in networks and networks[k] != spec:
+                raise ValueError(f"submodel {k}: {path} ran another network than an earlier "
+                                 f"file; merge the runs of one network")
+            networks[k] = spec
         for k, entry in results["submodels"].items():
             into = merged["submodels"].setdefault(k, {})
             for key, value in entry.items():
@@ -277,6 +289,10 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
                 into.setdefault(key, value)
     if merged is None:
         raise ValueError("no reports to merge")
+    if merged["networks"]:  # (in its place among the settings)
+        merged["networks"] = dict(sorted(networks.items(), key=lambda kv: int(kv[0])))
+    else:
+        del merged["networks"]
     merged["submodels"] = dict(sorted(merged["submodels"].items(), key=lambda kv: int(kv[0])))
     methods = tuple(m for m in METHODS if any(m in e for e in merged["submodels"].values()))
     os.makedirs(out_dir, exist_ok=True)
