@@ -10,7 +10,9 @@ Each limb carries 13 points, all fixed in a link frame:
 
 * the origins of its three main frames (shoulder, elbow, wrist; hip, knee, ankle);
 * the midpoints of its two long links (frame origin to the next frame's origin);
-* the 8 corners of the distal link's mesh bounding box (hand, foot), in its frame.
+* the 8 corners of the distal link's mesh bounding box (hand, foot), in its frame:
+  the mesh of the ground truth's geometry, so the palm box in ``paper``
+  (:func:`limb_points`).
 
 The inputs of a submodel are then ``d_ij = |p_i(q) - p'_j(q)|`` for pairs ``(i, j)``
 of points of the two limbs (all 169, or a chosen subset), in metres.
