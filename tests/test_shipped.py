@@ -1,5 +1,6 @@
 """The shipped models and held-out test sets: loadable, consistent, re-verifiable."""
 
+import json
 import os
 
 import numpy as np
@@ -114,6 +115,20 @@ def test_a_model_sets_agreement_serves_its_mirrored_submodels(robot):
     mirrored = boundary_agreement(boundary, 6)
     assert set(mirrored) >= {"balanced", "uniform"}
     assert 0 <= mirrored["uniform"]["collided_called_free"] < 0.2
+
+
+def test_agreement_of_a_set_from_the_cli_writes_its_json_into_a_new_folder(tmp_path):
+    from sca_gym.cli import main
+    from sca_gym.learning.study import boundary_agreement
+
+    out = tmp_path / "new" / "folder"
+    folder = models_folder("icub_v2_5", "paper")
+    assert main(["study", "--agreement", "paper", "--model-dir", folder, "--submodel", "9",
+                 "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "agreement-paper-models.json").read_text())
+    assert report["geometry"] == "paper" and report["models"] == folder
+    expected = boundary_agreement(Boundary.load(folder), 9)
+    assert report["submodels"]["9"] == json.loads(json.dumps(expected))
 
 
 def test_the_paper_protocol_set_learned_its_own_geometry(robot):

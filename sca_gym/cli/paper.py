@@ -93,6 +93,7 @@ def _print_agreement(args: argparse.Namespace) -> int:
                   f"{100 * r['free_called_collided']:.1f} %")
     name = f"agreement-{args.agreement}-" + ("models" if args.model_dir else f"{args.threshold:g}")
     path = os.path.join(args.out, name + ".json")
+    os.makedirs(args.out, exist_ok=True)
     write_json({"geometry": args.agreement, "models": args.model_dir,
                 "threshold_m": None if args.model_dir else args.threshold,
                 "truth": "exact meshes, collided below 0.01 m", "submodels": report}, path)
