@@ -185,6 +185,38 @@ def test_cli_train_keeps_no_checkpoint_once_saved_and_refuses_another_runs(data,
     assert main([*args, "--fresh"]) == 0 and not os.path.exists(ckpt)
 
 
+def test_restarts_keep_the_initialisation_of_best_validation_accuracy(data, tmp_path):
+    """restarts = 3 trains from seeds 3, 1003, 2003 on the validation rows of seed 3 and
+    keeps the best by validation accuracy; its first initialisation is the plain run's
+    (so does the record of its options), and the CLI leaves no checkpoint of any."""
+    d = load_dataset(data[0])
+    y = d.distance < 0.01
+    plain = TrainConfig(seed=3, hidden=(8, 4), max_epochs=40)
+    assert "restarts" not in plain.to_dict()  # the records of earlier runs compare
+    one, one_info = train_network(d.features, y, plain)
+    net, info = train_network(d.features, y, TrainConfig(seed=3, hidden=(8, 4), max_epochs=40,
+                                                         restarts=3))
+    runs = info["restarts"]
+    assert [r["init_seed"] for r in runs] == [3, 1003, 2003]
+    assert runs[0]["val_accuracy"] == one_info["val_accuracy"]
+    assert len({r["val_accuracy"] for r in runs}) > 1  # other initialisations, other runs
+    best = max(r["val_accuracy"] for r in runs)
+    assert info["val_accuracy"] == best == runs[info["kept_restart"]]["val_accuracy"]
+    val = np.random.default_rng(3).permutation(len(y))[:info["val_samples"]]
+    assert np.mean((net.gamma(d.features[val]) <= 0) == y[val]) == pytest.approx(best,
+                                                                                 abs=1e-6)
+    if info["kept_restart"] == 0:
+        assert all(np.array_equal(a, b) for a, b in zip(net.weights, one.weights, strict=True))
+    out = str(tmp_path / "nn")
+    assert main(["train", "--submodel", "4", "--data", data[0], "--out", out, "--max-epochs",
+                 "2", "--restarts", "2", "--quiet", "--checkpoint-minutes", "0"]) == 0
+    card = json.load(open(model_files(out, 4)[1]))
+    assert card["training"]["config"]["restarts"] == 2 and len(card["training"]["restarts"]) == 2
+    assert not [f for f in os.listdir(out) if "checkpoint" in f]
+    with pytest.raises(ValueError, match="restarts must be at least 1"):
+        train_network(d.features, y, TrainConfig(restarts=0))
+
+
 @pytest.mark.parametrize("method", ["svm", "sparse-svm"])
 def test_kernel_baselines_train_save_and_follow_eq2(method, data, tmp_path, robot):
     hyper = {"C": 100.0, "gamma": 1.0}

@@ -93,7 +93,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(args.threads)
     config = TrainConfig(seed=args.seed, hidden=tuple(args.hidden), max_epochs=args.max_epochs,
-                         max_minutes=args.max_minutes, device=args.device)
+                         max_minutes=args.max_minutes, device=args.device,
+                         restarts=args.restarts)
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
                         progress=not args.quiet, kernel_size=args.kernel_size,
@@ -245,7 +246,10 @@ def register(sub) -> None:
     p.add_argument("--hidden", type=int, nargs="+", default=[50, 30, 10],
                    help="hidden widths of the network (the paper's: 50 30 10)")
     p.add_argument("--max-epochs", type=int, default=400)
-    p.add_argument("--max-minutes", type=float, default=15.0)
+    p.add_argument("--max-minutes", type=float, default=15.0,
+                   help="per initialisation (with --restarts)")
+    p.add_argument("--restarts", type=int, default=1, help="nn: train from this many "
+                   "initialisations, keep the best by validation accuracy")
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--threads", type=int, help="CPU threads of torch (default: torch's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

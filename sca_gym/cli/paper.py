@@ -15,7 +15,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     from ..learning import TrainConfig
     from ..learning.report import METHODS, merge_reports, run_report, run_set_report
 
-    config = TrainConfig(max_epochs=args.max_epochs, max_minutes=args.max_minutes)
+    config = TrainConfig(max_epochs=args.max_epochs, max_minutes=args.max_minutes,
+                         restarts=args.restarts)
     if args.merge:
         merge_reports(args.merge, args.out)
     elif args.recipe:
@@ -122,6 +123,8 @@ def register(sub) -> None:
     p.add_argument("--max-epochs", type=int, default=400)
     p.add_argument("--max-minutes", type=float, default=15.0,
                    help="a network's training stops after this many minutes")
+    p.add_argument("--restarts", type=int, default=1, help="each split's network from "
+                   "this many initialisations, the best by validation accuracy kept")
     p.add_argument("--merge", nargs="+", metavar="REPORT_JSON",
                    help="instead of running: merge these report.json files (same settings, "
                         "e.g. one run per method or per core) into --out, with the tables")

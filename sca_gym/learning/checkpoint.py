@@ -33,6 +33,23 @@ def checkpoint_path(folder: str, submodel: int) -> str:
     return os.path.join(folder, f"sm{submodel:02d}.checkpoint.pt")
 
 
+def restart_checkpoints(checkpoint: str | None, restarts: int) -> list[str | None]:
+    """The checkpoint file of each initialisation of a training with ``restarts``:
+    ``checkpoint`` itself for the first (so a run without restarts keeps its name),
+    ``smNN.rK.checkpoint.pt`` for the K-th after it."""
+    if checkpoint is None:
+        return [None] * restarts
+    stem = checkpoint.removesuffix(".checkpoint.pt")
+    return [checkpoint, *(f"{stem}.r{r}.checkpoint.pt" for r in range(1, restarts))]
+
+
+def remove_checkpoints(paths: list[str | None]) -> None:
+    """Remove those of ``paths`` that exist (a saved model's runs: none is to resume)."""
+    for path in paths:
+        if path is not None and os.path.exists(path):
+            os.remove(path)
+
+
 def run_identity(config: dict, features: np.ndarray, labels: np.ndarray) -> dict:
     """What a checkpoint must match to be resumed: the options (less those that only
     say when to stop) and a digest of features (N, dim) and labels (N,)."""

@@ -207,9 +207,11 @@ def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn"
             pairs is not None and architecture.get("point_pairs") != list(pairs)
             or architecture.get("points_geometry", "exact") != geometry):
         return False  # other distances, or points on other shapes (older cards: exact)
+    trained = t.get("config", {})
     return (card.get("method") == method
-            and t.get("config", {}).get("hidden") == list(config["hidden"])
-            and t.get("config", {}).get("seed") == config["seed"]
+            and trained.get("hidden") == list(config["hidden"])
+            and trained.get("seed") == config["seed"]
+            and trained.get("restarts", 1) == config.get("restarts", 1)
             and card.get("dataset", {}).get("content_hash") == data_hash)
 
 
@@ -287,7 +289,8 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             data = parts[0]
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
-                                 max_minutes=float(spec.get("max_minutes", max_minutes)))
+                                 max_minutes=float(spec.get("max_minutes", max_minutes)),
+                                 restarts=int(spec.get("restarts", 1)))
             card_path = model_files(target, k)[1]
             method, pairs = recipe.method(name, k), recipe.point_pairs(name, k)
             if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs,

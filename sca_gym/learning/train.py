@@ -9,6 +9,12 @@ with the seed; the held-out test sets are never seen. Deterministic under a seed
 given device and thread count, across interruptions too: a run keeps a checkpoint and
 resumes from it (:mod:`sca_gym.learning.checkpoint`).
 
+A training can end on a plateau: one of Table VI's five splits of submodel 7 stops at
+0.972 from its seed and at 0.991-0.992 from two others, on the same rows, and its
+validation accuracy tells them apart (docs/accuracy-study.md). ``restarts`` trains from
+that many initialisations (seeds ``seed``, ``seed + 1000``, ...; the validation rows
+stay those of ``seed``) and keeps the best by validation accuracy.
+
 The network is trained on centred inputs ``u = 2x - 1`` in [-1, 1] (better conditioned
 for tanh units: measured +2 points of accuracy at equal epochs on submodel 1), and the
 centring is folded back into the first layer, ``W1' = 2 W1``, ``b1' = b1 - W1 1``, so
@@ -27,6 +33,8 @@ from .checkpoint import (
     CHECKPOINT_MINUTES,
     checkpoint_path,
     load_checkpoint,
+    remove_checkpoints,
+    restart_checkpoints,
     run_identity,
     save_checkpoint,
 )
@@ -47,9 +55,15 @@ class TrainConfig:
     max_minutes: float = 15.0
     schedule: str = "plateau"  #: "plateau" (halve on stalls) or "cosine" (to 0 at max_epochs)
     device: str = "auto"  #: "auto" (CUDA when present), "cpu" or "cuda"
+    restarts: int = 1  #: initialisations tried, the best by validation accuracy kept
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The options; ``restarts`` only when not 1, so that the records of runs from
+        before it existed (report settings, checkpoints, cards) compare."""
+        out = asdict(self)
+        if self.restarts == 1:
+            del out["restarts"]
+        return out
 
 
 def _device(name: str):
@@ -72,15 +86,14 @@ def train_network(features: np.ndarray, collided: np.ndarray,
     With ``checkpoint`` (a file path), the run's state is saved there every
     ``checkpoint_minutes`` and after the last epoch, and a run that finds a checkpoint
     of the same data and options goes on from it (:mod:`sca_gym.learning.checkpoint`);
-    the caller removes the file once the result is saved. ``max_minutes`` counts the
-    minutes of all the runs together.
+    the caller removes the file (:func:`restart_checkpoints`: one per restart) once the
+    result is saved. ``max_minutes`` counts the minutes of all the runs of one
+    initialisation together.
 
     Returns the network of the best validation epoch and a history dict (epochs,
     seconds, best validation accuracy, per-epoch losses, the epochs a run resumed
-    after)."""
-    import torch
-    from torch import nn
-
+    after; with restarts, each initialisation's seed, validation accuracy, epochs and
+    seconds, and which was kept)."""
     config = config or TrainConfig()
     x = np.asarray(features, dtype=np.float32)
     y = np.asarray(collided, dtype=bool)
@@ -88,7 +101,33 @@ def train_network(features: np.ndarray, collided: np.ndarray,
         raise ValueError(f"features {x.shape} and labels {y.shape} do not match")
     if y.all() or not y.any():
         raise ValueError("the training labels hold a single class; check the margin")
-    torch.manual_seed(config.seed)
+    if config.restarts < 1:
+        raise ValueError(f"restarts must be at least 1, not {config.restarts}")
+    runs = [_train_once(x, y, config, r, progress, path, checkpoint_minutes, log)
+            for r, path in enumerate(restart_checkpoints(checkpoint, config.restarts))]
+    kept = max(range(len(runs)), key=lambda r: runs[r][1]["val_accuracy"])  # first of ties
+    network, info = runs[kept]
+    if config.restarts > 1:
+        info["restarts"] = [{"init_seed": config.seed + RESTART_SEED_STEP * r,
+                             **{k: i[k] for k in ("val_accuracy", "epochs", "seconds")}}
+                            for r, (_, i) in enumerate(runs)]
+        info["kept_restart"] = kept
+    return network, info
+
+
+#: initialisation r of a training with restarts starts from seed + r * RESTART_SEED_STEP
+RESTART_SEED_STEP = 1000
+
+
+def _train_once(x: np.ndarray, y: np.ndarray, config: TrainConfig, restart: int,
+                progress: bool, checkpoint: str | None, checkpoint_minutes: float,
+                log) -> tuple[Network, dict]:
+    """One initialisation of :func:`train_network` (``restart`` 0 is the seed's own)."""
+    import torch
+    from torch import nn
+
+    init_seed = config.seed + RESTART_SEED_STEP * restart
+    torch.manual_seed(init_seed)
     rng = np.random.default_rng(config.seed)
     order = rng.permutation(len(x))
     n_val = max(1, int(round(config.val_share * len(x))))
@@ -114,12 +153,13 @@ def train_network(features: np.ndarray, collided: np.ndarray,
     else:
         raise ValueError(f"unknown schedule {config.schedule!r}; use plateau or cosine")
     loss_fn = nn.CrossEntropyLoss()
-    gen = torch.Generator().manual_seed(config.seed)
+    gen = torch.Generator().manual_seed(init_seed)
 
     best_acc, best_state, best_epoch, history, resumed = -1.0, None, 0, [], []
     identity = state = None
     if checkpoint is not None:
-        identity = run_identity(config.to_dict(), x, y)
+        identity = run_identity({**config.to_dict(), **({"restart": restart} if restart
+                                                         else {})}, x, y)
         state = load_checkpoint(checkpoint, identity)
     t0 = time.perf_counter()
     if state is not None:
@@ -147,7 +187,8 @@ def train_network(features: np.ndarray, collided: np.ndarray,
         from tqdm import tqdm
 
         bar = tqdm(total=config.max_epochs, initial=len(history), unit="epoch",
-                   desc="training")
+                   desc="training" if config.restarts == 1 else
+                   f"training {restart + 1}/{config.restarts}")
     def out_of_patience_or_time(epoch: int) -> bool:  # (max_epochs ends the range)
         return (epoch - best_epoch >= config.patience
                 or time.perf_counter() - t0 > 60 * config.max_minutes)
@@ -345,8 +386,8 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
                 data.features, robot, None if named is None else named.segment_pairs,
                 geometry)
         if ckpt is not None:
-            if fresh and os.path.exists(ckpt):
-                os.remove(ckpt)
+            if fresh:
+                remove_checkpoints(restart_checkpoints(ckpt, config.restarts))
             os.makedirs(out, exist_ok=True)
         network, info = train_network(features, collided, config, progress=progress,
                                       checkpoint=ckpt, checkpoint_minutes=checkpoint_minutes)
@@ -369,6 +410,6 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
     model = BoundaryModel(network, card)
     if out is not None:
         model.save(out)
-        if os.path.exists(ckpt):  # the model is saved: the run is no longer to resume
-            os.remove(ckpt)
+        # the model is saved: the run is no longer to resume
+        remove_checkpoints(restart_checkpoints(ckpt, getattr(config, "restarts", 1)))
     return model
