@@ -299,7 +299,8 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
               "sets": {"nn-1cm": {"margin": 0.01, "submodels": [8],
                                                "hidden": [8, 4],
                                                "method_of": {"8": "nn-points"},
-                                               "point_pairs_of": {"8": pairs}}}}
+                                               "point_pairs_of": {"8": pairs},
+                                               "restarts_of": {"8": 2}}}}
     path = tmp_path / "recipe.json"
     path.write_text(json.dumps(recipe))
     root = tmp_path / "data"
@@ -317,6 +318,7 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
     assert main(argv) == 0
     report = json.load(open(f"{out}/report.json"))
     assert report["networks"]["8"]["point_pairs"] == pairs and report["margin"] == 0.01
+    assert report["networks"]["8"]["restarts"] == 2 and "restarts" not in report["train_config"]
     run = report["submodels"]["8"]["nn"]["runs"][1]
 
     data = load_dataset(str(root / "train" / "sm08"))
@@ -327,8 +329,8 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
     net, inputs = PointsNetwork.scaled_with_inputs(None, 8, named.pairs, data.features[train],
                                                    robot, named.segment_pairs)
     y = data.collided(0.01)
-    net.network, _ = train_network(inputs, y[train],
-                                   TrainConfig(seed=1, hidden=(8, 4), max_epochs=3))
+    net.network, _ = train_network(inputs, y[train], TrainConfig(seed=1, hidden=(8, 4),
+                                                                 max_epochs=3, restarts=2))
     gamma = net.gamma(data.features[test])
     assert run["accuracy"] == pytest.approx(np.mean((gamma <= 0) == y[test]), abs=1e-12)
     uniform = load_dataset(str(held))

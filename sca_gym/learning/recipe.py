@@ -94,14 +94,21 @@ class Recipe:
         spec = self.sets[name]
         return spec.get("method_of", {}).get(str(number), spec.get("method", "nn"))
 
+    def restarts(self, name: str, number: int) -> int:
+        """Initialisations of set ``name``'s training of ``number`` (``restarts_of``, then
+        the set's ``restarts``, default 1; :class:`~sca_gym.learning.TrainConfig`)."""
+        spec = self.sets[name]
+        return int(spec.get("restarts_of", {}).get(str(number), spec.get("restarts", 1)))
+
     def point_pairs(self, name: str, number: int) -> list[str] | None:
         """The named point distances of an nn-points network (None: all 169)."""
         return self.sets[name].get("point_pairs_of", {}).get(str(number))
 
     def networks(self, name: str) -> dict[str, dict]:
-        """{"K": {"method", "hidden", "point_pairs"[, "points_geometry"]}}: set ``name``'s
-        network of each of its trained submodels (``sca-gym report --recipe`` runs Table
-        VI on them); a points network's points sit on the recipe geometry's shapes."""
+        """{"K": {"method", "hidden", "point_pairs"[, "points_geometry", "restarts"]}}: set
+        ``name``'s network of each of its trained submodels and how it trains (``sca-gym
+        report --recipe`` runs Table VI on them, and merges rows per submodel); a points
+        network's points sit on the recipe geometry's shapes."""
         out = {}
         for k in self.sets[name]["submodels"]:
             method = self.method(name, k)
@@ -109,6 +116,8 @@ class Recipe:
                            "point_pairs": self.point_pairs(name, k)}
             if method == "nn-points" and self.geometry != "exact":
                 out[str(k)]["points_geometry"] = self.geometry
+            if self.restarts(name, k) != 1:  # (absent at 1: earlier reports compare)
+                out[str(k)]["restarts"] = self.restarts(name, k)
         return out
 
     def tested(self) -> list[int]:
@@ -290,7 +299,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=float(spec.get("max_minutes", max_minutes)),
-                                 restarts=int(spec.get("restarts", 1)))
+                                 restarts=recipe.restarts(name, k))
             card_path = model_files(target, k)[1]
             method, pairs = recipe.method(name, k), recipe.point_pairs(name, k)
             if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs,

@@ -152,8 +152,9 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
                              f"records, the dataset now has {len(x)}; pass another --out")
         entry["dim"] = x.shape[1]
         spec = (networks or {}).get(str(k), {})
-        config_k = TrainConfig(**{**config.to_dict(), "hidden": tuple(spec["hidden"])}
-                               ) if "hidden" in spec else config
+        own = {key: (tuple(v) if key == "hidden" else v) for key, v in spec.items()
+               if key in ("hidden", "restarts")}  # the set's training of this network
+        config_k = TrainConfig(**{**config.to_dict(), **own}) if own else config
         held = {kind: _held_out_set(p, data, margin)
                 for kind, p in (held_out or {}).get(k, {}).items()}
         points = None
