@@ -71,11 +71,20 @@ class Recipe:
             opts.update(self.sets[name].get("train_of", {}).get(str(number), {}))
         return opts
 
+    @property
+    def suffix(self) -> str:
+        """What a data or test-set folder's name takes for the geometry: ``-<geometry>``,
+        none for the exact meshes (one folder per geometry)."""
+        return "" if self.geometry == "exact" else f"-{self.geometry}"
+
     def train_folder(self, data_root: str, number: int, name: str | None = None) -> str:
         """The training set's folder: ``DATA_ROOT/<folder>[-<geometry>]/smNN``."""
-        suffix = "" if self.geometry == "exact" else f"-{self.geometry}"
         folder = self._train_of(number, name).get("folder", "train")
-        return os.path.join(data_root, folder + suffix, f"sm{number:02d}")
+        return os.path.join(data_root, folder + self.suffix, f"sm{number:02d}")
+
+    def testsets_folder(self, root: str) -> str:
+        """The packed held-out sets' folder under ``root``: ``testsets[-<geometry>]``."""
+        return os.path.join(root, "testsets" + self.suffix)
 
     def extras(self, name: str, number: int) -> list[dict]:
         """The extra training parts of set ``name``'s network of ``number``: dataset
@@ -164,8 +173,7 @@ def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
     from ..submodels import submodel
 
     opts = {k: v for k, v in extra.items() if k not in ("folder", "anchors")}
-    suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
-    folder = os.path.join(data_root, extra["folder"] + suffix, f"sm{number:02d}")
+    folder = os.path.join(data_root, extra["folder"] + recipe.suffix, f"sm{number:02d}")
     spec = extra["anchors"]
     if "file" in spec:  # anchors kept as data beside the recipe
         anchors_file = os.path.join(recipe.root, spec["file"])
@@ -248,8 +256,8 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
 
         torch.set_num_threads(recipe.torch_threads)
     robot = ICub()
-    suffix = "" if recipe.geometry == "exact" else f"-{recipe.geometry}"
-    tests_dir = os.path.join(out, "testsets" + suffix)  # one folder per geometry
+    suffix = recipe.suffix
+    tests_dir = recipe.testsets_folder(out)
     os.makedirs(tests_dir, exist_ok=True)
     keep = (lambda k: True) if only is None else (lambda k: k in only)
     generated: set[str] = set()

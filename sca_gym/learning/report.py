@@ -206,8 +206,7 @@ def run_set_report(recipe_path: str, name: str, data_root: str, out_dir: str,
         import torch
 
         torch.set_num_threads(recipe.torch_threads)
-    tests = os.path.join(held_out_folder or recipe.root, "testsets" + (
-        "" if recipe.geometry == "exact" else f"-{recipe.geometry}"))
+    tests = recipe.testsets_folder(held_out_folder or recipe.root)
     held_out = {k: {kind: os.path.join(tests, f"sm{k:02d}-{kind}.npz")
                     for kind in recipe.tests} for k in numbers}
     missing = [p for sets in held_out.values() for p in sets.values() if not os.path.exists(p)]

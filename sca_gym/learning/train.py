@@ -411,5 +411,5 @@ def train_model(data_path: str | list[str], out: str | None = None, method: str 
     if out is not None:
         model.save(out)
         # the model is saved: the run is no longer to resume
-        remove_checkpoints(restart_checkpoints(ckpt, getattr(config, "restarts", 1)))
+        remove_checkpoints(restart_checkpoints(ckpt, config.restarts if config else 1))
     return model
