@@ -353,6 +353,25 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
     json.dump({**later, "submodels": {"8": report["submodels"]["8"]}}, open(parts[1], "w"))
     assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2
     assert "another network" in capsys.readouterr().err
+    # --replace: a later file's row of 8 (a re-run network) supersedes the earlier one
+    assert main(["report", "--merge", *parts, "--out", merged_dir, "--replace"]) == 0
+    merged = json.load(open(f"{merged_dir}/report.json"))
+    assert merged["networks"]["8"] == changed and merged["train_config"] == report["train_config"]
+    # Runs under another training cap merge, each submodel's cap recorded with its rows;
+    # one submodel's runs under two caps do not.
+    cap = report["train_config"]["max_minutes"]
+    capped = {**later, "train_config": {**report["train_config"], "max_minutes": cap / 10},
+              "submodels": {"9": report["submodels"]["8"]}}
+    json.dump(capped, open(parts[1], "w"))
+    assert main(["report", "--merge", *parts, "--out", merged_dir]) == 0
+    merged = json.load(open(f"{merged_dir}/report.json"))
+    assert "max_minutes" not in merged["train_config"]
+    assert [merged["submodels"][k]["max_minutes"] for k in ("8", "9")] == [cap, cap / 10]
+    assert f"(minutes): 8: {cap:g}, 9: {cap / 10:g}." in open(f"{merged_dir}/tables.md").read()
+    json.dump({**capped, "submodels": {"8": report["submodels"]["8"]},
+               "networks": report["networks"]}, open(parts[1], "w"))
+    assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2
+    assert "another training cap" in capsys.readouterr().err
 
     recipe["sets"]["nn-1cm"]["point_pairs_of"]["8"] = pairs[:2]  # not mixed in
     path.write_text(json.dumps(recipe))

@@ -18,7 +18,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     config = TrainConfig(max_epochs=args.max_epochs, max_minutes=args.max_minutes,
                          restarts=args.restarts)
     if args.merge:
-        merge_reports(args.merge, args.out)
+        merge_reports(args.merge, args.out, args.replace)
     elif args.recipe:
         if args.methods not in (None, ["nn"]):
             raise ValueError("--recipe runs Table VI of a set's networks: --methods nn only")
@@ -128,6 +128,8 @@ def register(sub) -> None:
     p.add_argument("--merge", nargs="+", metavar="REPORT_JSON",
                    help="instead of running: merge these report.json files (same settings, "
                         "e.g. one run per method or per core) into --out, with the tables")
+    p.add_argument("--replace", action="store_true", help="with --merge: a submodel in a "
+                   "later file replaces its rows from the earlier ones (a re-run network)")
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("study", help="factor study: train one variant of today's setting "
                        "and judge it on the held-out sets (or --table)")

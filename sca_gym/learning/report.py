@@ -248,27 +248,37 @@ def _unscaled_points(number: int, data, names: list[str] | None):
                                   geometry)
 
 
-def merge_reports(paths: list[str], out_dir: str) -> dict:
+def merge_reports(paths: list[str], out_dir: str, replace: bool = False) -> dict:
     """One report from several ``report.json`` files run with the same settings (the
     protocol split over cores or runs: one run per method or per submodel range);
     write ``report.json`` and ``tables.md`` (with every method found) to ``out_dir``.
 
     A recipe set's reports record its networks (``networks``); they need to agree only
     on the submodels each file holds, so that a submodel re-run with another network
-    merges with the others' earlier runs, its row under its own network.
+    merges with the others' earlier runs, its row under its own network. With
+    ``replace``, a submodel in a later file replaces its rows (and network) from the
+    earlier ones: a re-run that supersedes a merged report's row.
 
-    Raises ValueError on differing settings, or on a submodel and method present in two
-    files with different runs."""
+    A training's cap (``train_config.max_minutes``) is a budget, not the protocol:
+    files of other caps merge, and then each submodel records the cap its runs had
+    (``max_minutes``).
+
+    Raises ValueError on differing settings, or (without ``replace``) on a submodel and
+    method present in two files with different runs or networks."""
     merged: dict | None = None
     networks: dict = {}
+    caps: dict = {}  # submodel: the cap of the file its rows come from
     for path in paths:
         results = read_json(path, "")
         if results is None:
             raise ValueError(f"{path}: no such report")
         settings = {k: v for k, v in results.items() if k != "submodels"}
         settings["networks"] = "networks" in results  # (compared below, per submodel)
+        config = dict(settings["train_config"])
+        cap = config.pop("max_minutes", None)
+        settings["train_config"] = config
         if merged is None:
-            first = settings
+            first, first_config = settings, results["train_config"]
             merged = {**settings, "submodels": {}}
         elif settings != first:
             diff = _differing(settings, first)
@@ -276,11 +286,19 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
                              f"({', '.join(diff)} differ): its results are not comparable")
         for k in results["submodels"] if "networks" in results else ():
             spec = results["networks"].get(k)
-            if k in networks and networks[k] != spec:
+            if k in networks and networks[k] != spec and not replace:
                 raise ValueError(f"submodel {k}: {path} ran another network than an earlier "
-                                 f"file; merge the runs of one network")
+                                 f"file; merge the runs of one network (or --replace)")
             networks[k] = spec
         for k, entry in results["submodels"].items():
+            if replace or k not in caps or caps[k] == cap:
+                caps[k] = cap
+            else:
+                raise ValueError(f"submodel {k}: {path} ran under another training cap "
+                                 f"than an earlier file; merge the runs of one cap")
+            if replace:
+                merged["submodels"][k] = dict(entry)
+                continue
             into = merged["submodels"].setdefault(k, {})
             for key, value in entry.items():
                 if key in into and into[key] != value and key in METHODS:
@@ -289,6 +307,11 @@ def merge_reports(paths: list[str], out_dir: str) -> dict:
                 into.setdefault(key, value)
     if merged is None:
         raise ValueError("no reports to merge")
+    if len(set(caps.values())) <= 1:  # one cap: as the runs recorded it
+        merged["train_config"] = first_config
+    else:
+        for k, entry in merged["submodels"].items():
+            entry["max_minutes"] = caps[k]
     if merged["networks"]:  # (in its place among the settings)
         merged["networks"] = dict(sorted(networks.items(), key=lambda kv: int(kv[0])))
     else:
@@ -362,6 +385,11 @@ def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
                          f"{_cell(mu, sd, 'train_accuracy', row[-8] if row else None)} | "
                          + " | ".join(_cell(mu, sd, c, ref.get(c)) for c in paper.COLUMNS)
                          + " |")
+        caps = {k: e["max_minutes"] for k, e, *_ in _method_rows(results, method, table)
+                if "max_minutes" in e}
+        if caps:  # merged runs of other caps
+            lines += ["", "Training cap per network (minutes): "
+                      + ", ".join(f"{k}: {v:g}" for k, v in caps.items()) + "."]
         lines.append("")
         lines += _held_out_table(results, method, table, number)
     lines += ["### Table II: sums / averages over the ten submodels (ours / paper)", "",
