@@ -470,7 +470,7 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
                                      "balance": "none", "ratios": [1, 0, 0], "budget": 500}},
               "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "mirrored": [10],
                                   "hidden": [8, 4], "max_epochs": 3, "max_minutes": 2,
-                                  "also_judged_at": [0.03]}}}
+                                  "restarts_of": {"9": 2}, "also_judged_at": [0.03]}}}
     path, out, data, argv = _rebuild_command(tmp_path, recipe)
     assert main(argv) == 0
     card_path = out / "nn-1cm" / "sm09.json"
@@ -490,6 +490,8 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     assert "--at-limits 0.25" in card["recipe"]["dataset_command"]
     assert card["dataset"]["path"] == str(data / "train-at-limits" / "sm09")
     assert card["training"]["config"]["max_minutes"] == 2
+    # its command reproduces the training: the set's budget besides the defaults
+    assert "--max-epochs 3 --max-minutes 2 --restarts 2 --out" in card["training"]["command"]
     assert (out / "testsets" / "sm09-balanced.npz").exists()
     assert (out / "testsets" / "sm10-balanced.npz").exists()  # judged through 9's network
     assert json.loads((out / "nn-1cm" / "set.json").read_text()) == {"margin_m": 0.01,

@@ -232,6 +232,21 @@ def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn"
             and card.get("dataset", {}).get("content_hash") == data_hash)
 
 
+def _options_besides_defaults(config, recipe: Recipe) -> list[str]:
+    """The ``sca-gym train`` options that reproduce ``config`` where it is not the
+    defaults, and the recipe's torch threads (a training is deterministic per seed and
+    thread count)."""
+    from .train import TrainConfig
+
+    default = TrainConfig()
+    flags = [(f"--{name.replace('_', '-')}", getattr(config, name))
+             for name in ("seed", "max_epochs", "max_minutes", "restarts")
+             if getattr(config, name) != getattr(default, name)]
+    if recipe.torch_threads:
+        flags.append(("--threads", recipe.torch_threads))
+    return [part for flag, value in flags for part in (flag, f"{value:g}")]
+
+
 def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 2,
             max_minutes: float = 15.0, progress: bool = True,
             log: Callable[[str], None] = print, only: list[int] | None = None,
@@ -316,6 +331,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                       "--method", method, "--margin", str(margin), "--hidden",
                                       *map(str, config.hidden),
                                       *(["--point-pairs", *pairs] if pairs else []),
+                                      *_options_besides_defaults(config, recipe),
                                       "--out", target])
                 log(f"{name}: training submodel {k} ({method}, "
                     f"{'-'.join(map(str, config.hidden))})")
