@@ -244,7 +244,9 @@ def _options_besides_defaults(config, recipe: Recipe) -> list[str]:
              if getattr(config, name) != getattr(default, name)]
     if recipe.torch_threads:
         flags.append(("--threads", recipe.torch_threads))
-    return [part for flag, value in flags for part in (flag, f"{value:g}")]
+    # (whole numbers without a trailing ".0", and every digit of the others)
+    return [part for flag, value in flags
+            for part in (flag, str(int(value)) if float(value).is_integer() else str(value))]
 
 
 def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 2,
