@@ -378,6 +378,7 @@ def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
                   f"{results['repetitions']} splits) / paper", "",
                   "| SM | dim | train rows | params | train s | train acc | test acc | TPR "
                   "| TNR | TN | TP | FN | FP |", "|" + "---|" * 13]
+        caps = {}  # (merged runs of other caps: each submodel's)
         for k, entry, mu, sd, row in _method_rows(results, method, table):
             ref = _reference(row)
             lines.append(f"| {k} | {entry['dim']} | {mu['train_samples']:.0f} | "
@@ -385,9 +386,9 @@ def tables_markdown(results: dict, methods: tuple[str, ...]) -> str:
                          f"{_cell(mu, sd, 'train_accuracy', row[-8] if row else None)} | "
                          + " | ".join(_cell(mu, sd, c, ref.get(c)) for c in paper.COLUMNS)
                          + " |")
-        caps = {k: e["max_minutes"] for k, e, *_ in _method_rows(results, method, table)
-                if "max_minutes" in e}
-        if caps:  # merged runs of other caps
+            if "max_minutes" in entry:
+                caps[k] = entry["max_minutes"]
+        if caps:
             lines += ["", "Training cap per network (minutes): "
                       + ", ".join(f"{k}: {v:g}" for k, v in caps.items()) + "."]
         lines.append("")
