@@ -368,6 +368,19 @@ def test_report_of_a_recipe_set_trains_its_own_networks(tmp_path, capsys):
     assert "max_minutes" not in merged["train_config"]
     assert [merged["submodels"][k]["max_minutes"] for k in ("8", "9")] == [cap, cap / 10]
     assert f"(minutes): 8: {cap:g}, 9: {cap / 10:g}." in open(f"{merged_dir}/tables.md").read()
+    # Such a merged report merges again, each submodel under the cap it recorded: 9
+    # re-run under the first cap makes it one cap again.
+    again, rerun = str(tmp_path / "again"), str(tmp_path / "rerun.json")
+    json.dump({**later, "submodels": {"9": report["submodels"]["8"]}}, open(rerun, "w"))
+    assert main(["report", "--merge", f"{merged_dir}/report.json", parts[0], "--out", again,
+                 "--replace"]) == 0
+    merged = json.load(open(f"{again}/report.json"))
+    assert [merged["submodels"][k]["max_minutes"] for k in ("8", "9")] == [cap, cap / 10]
+    assert main(["report", "--merge", f"{merged_dir}/report.json", rerun, "--out", again,
+                 "--replace"]) == 0
+    merged = json.load(open(f"{again}/report.json"))
+    assert merged["train_config"]["max_minutes"] == cap
+    assert not any("max_minutes" in e for e in merged["submodels"].values())
     json.dump({**capped, "submodels": {"8": report["submodels"]["8"]},
                "networks": report["networks"]}, open(parts[1], "w"))
     assert main(["report", "--merge", *parts, "--out", merged_dir]) == 2

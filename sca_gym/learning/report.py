@@ -261,7 +261,7 @@ def merge_reports(paths: list[str], out_dir: str, replace: bool = False) -> dict
 
     A training's cap (``train_config.max_minutes``) is a budget, not the protocol:
     files of other caps merge, and then each submodel records the cap its runs had
-    (``max_minutes``).
+    (``max_minutes``), which a merged report merges again by.
 
     Raises ValueError on differing settings, or (without ``replace``) on a submodel and
     method present in two files with different runs or networks."""
@@ -291,13 +291,15 @@ def merge_reports(paths: list[str], out_dir: str, replace: bool = False) -> dict
                                  f"file; merge the runs of one network (or --replace)")
             networks[k] = spec
         for k, entry in results["submodels"].items():
-            if replace or k not in caps or caps[k] == cap:
-                caps[k] = cap
+            entry = dict(entry)
+            k_cap = entry.pop("max_minutes", cap)  # (a merged report's, per submodel)
+            if replace or k not in caps or caps[k] == k_cap:
+                caps[k] = k_cap
             else:
                 raise ValueError(f"submodel {k}: {path} ran under another training cap "
                                  f"than an earlier file; merge the runs of one cap")
             if replace:
-                merged["submodels"][k] = dict(entry)
+                merged["submodels"][k] = entry
                 continue
             into = merged["submodels"].setdefault(k, {})
             for key, value in entry.items():
@@ -308,7 +310,8 @@ def merge_reports(paths: list[str], out_dir: str, replace: bool = False) -> dict
     if merged is None:
         raise ValueError("no reports to merge")
     if len(set(caps.values())) <= 1:  # one cap: as the runs recorded it
-        merged["train_config"] = first_config
+        merged["train_config"] = first_config if "max_minutes" in first_config else {
+            **first_config, "max_minutes": next(iter(caps.values()), None)}  # (merged ones)
     else:
         for k, entry in merged["submodels"].items():
             entry["max_minutes"] = caps[k]
