@@ -147,16 +147,22 @@ class ICub:
 
     def resolved_urdf(self) -> str:
         """Path of a copy of the URDF whose ``package://`` mesh paths are absolute, for
-        tools that do not resolve ROS packages (PyBullet). Written once per model into
-        the temporary directory, atomically."""
+        tools that do not resolve ROS packages (PyBullet). Written into the temporary
+        directory, atomically, once per model and install of its package: a copy that
+        names another install's meshes (another environment's, perhaps since removed)
+        is written again."""
         import tempfile
 
         folder = os.path.join(tempfile.gettempdir(), "sca-gym")
         path = os.path.join(folder, f"{self.model_name}-{self.model_hash[:16]}.urdf")
-        if not os.path.exists(path):
-            os.makedirs(folder, exist_ok=True)
-            with open(self.urdf_path) as fh:
-                write_text(fh.read().replace("package://", self.package_dir + os.sep), path)
+        with open(self.urdf_path) as fh:
+            text = fh.read().replace("package://", self.package_dir + os.sep)
+        if os.path.exists(path):
+            with open(path) as fh:
+                if fh.read() == text:
+                    return path
+        os.makedirs(folder, exist_ok=True)
+        write_text(text, path)
         return path
 
     # -- joints --------------------------------------------------------------------------

@@ -1,5 +1,7 @@
 """ICub: joints, limits, normalisation, input checks and kinematics vs PyBullet."""
 
+import os
+
 import numpy as np
 import pybullet
 import pytest
@@ -70,6 +72,27 @@ def test_mirror_is_an_involution_with_symmetric_limits(robot):
     # the mirror of any posture within the limits is within the limits
     robot.check_posture(robot.mirror(robot.lower))
     robot.check_posture(robot.mirror(robot.upper))
+
+
+def test_a_resolved_urdf_left_by_another_install_is_written_again(robot, tmp_path,
+                                                                  monkeypatch):
+    # The copy is per model; an environment since removed left one naming its meshes.
+    import re
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    path = robot.resolved_urdf()
+    stale = open(path).read().replace(robot.package_dir, str(tmp_path / "gone"))
+    open(path, "w").write(stale)
+    assert robot.resolved_urdf() == path
+    meshes = re.findall(r'<mesh filename="([^"]+)"', open(path).read())
+    assert meshes and all(os.path.exists(m) for m in meshes)
+    body = pybullet.connect(pybullet.DIRECT)
+    try:
+        pybullet.loadURDF(path, useFixedBase=True, flags=pybullet.URDF_MERGE_FIXED_LINKS,
+                          physicsClientId=body)
+    finally:
+        pybullet.disconnect(body)
 
 
 @pytest.fixture(scope="module")
