@@ -19,6 +19,7 @@ from sca_gym.learning import (
     train_model,
     train_network,
 )
+from sca_gym.learning.calibration import tnr_offset
 
 
 @pytest.fixture(scope="module")
@@ -215,6 +216,37 @@ def test_restarts_keep_the_initialisation_of_best_validation_accuracy(data, tmp_
     assert not [f for f in os.listdir(out) if "checkpoint" in f]
     with pytest.raises(ValueError, match="restarts must be at least 1"):
         train_network(d.features, y, TrainConfig(restarts=0))
+
+
+def test_a_tnr_calibration_moves_gammas_zero_by_the_validation_rows_alone(data, tmp_path):
+    """tnr = 0.99: Gamma' = Gamma - b, b the smallest offset >= 0 at which 99 % of the
+    validation rows' collided records have Gamma <= b; the weights are the plain run's."""
+    d = load_dataset(data[0])
+    y, x = d.distance < 0.01, d.features
+    plain_config = TrainConfig(seed=3, hidden=(8, 4), max_epochs=40)
+    assert "tnr" not in plain_config.to_dict()  # the records of earlier runs compare
+    plain, _ = train_network(x, y, plain_config)
+    net, info = train_network(x, y, TrainConfig(seed=3, hidden=(8, 4), max_epochs=40,
+                                                tnr=0.99))
+    val = np.random.default_rng(3).permutation(len(y))[:info["val_samples"]]
+    before = plain.gamma(x[val])[y[val]]
+    b = info["calibration"]["offset"]
+    assert b == tnr_offset(before, 0.99) > 0  # (this small network is short of it)
+    assert np.mean(before <= b) >= 0.99 > np.mean(before < b)  # the smallest such offset
+    assert np.allclose(net.gamma(x), plain.gamma(x) - b, rtol=0, atol=1e-9)
+    assert all(np.array_equal(u, v) for u, v in zip(net.weights, plain.weights, strict=True))
+    after = float(np.mean(net.gamma(x[val])[y[val]] <= 0))
+    assert after >= 0.99 and info["calibration"]["after"]["TNR"] == pytest.approx(after)
+    assert tnr_offset(np.array([-2.0, -1.0, 0.5, 3.0]), 0.75) == 0.5
+    assert tnr_offset(np.array([-2.0, -1.0]), 0.99) == 0.0  # already: not moved
+    with pytest.raises(ValueError, match="in \\(0, 1\\]"):
+        tnr_offset(before, 1.5)
+    out = str(tmp_path / "nn")
+    assert main(["train", "--submodel", "4", "--data", data[0], "--out", out, "--max-epochs",
+                 "2", "--tnr", "0.99", "--quiet"]) == 0
+    card = json.load(open(model_files(out, 4)[1]))
+    assert card["training"]["config"]["tnr"] == 0.99
+    assert card["training"]["calibration"]["after"]["TNR"] >= 0.99
 
 
 @pytest.mark.parametrize("method", ["svm", "sparse-svm"])
@@ -483,7 +515,8 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
                                      "balance": "none", "ratios": [1, 0, 0], "budget": 500}},
               "sets": {"nn-1cm": {"margin": 0.01, "submodels": [9], "mirrored": [10],
                                   "hidden": [8, 4], "max_epochs": 3, "max_minutes": 2,
-                                  "restarts_of": {"9": 2}, "also_judged_at": [0.03]}}}
+                                  "restarts_of": {"9": 2}, "tnr_of": {"9": 0.99},
+                                  "also_judged_at": [0.03]}}}
     path, out, data, argv = _rebuild_command(tmp_path, recipe)
     assert main(argv) == 0
     card_path = out / "nn-1cm" / "sm09.json"
@@ -504,7 +537,9 @@ def test_a_recipe_rebuilds_its_models_and_resumes_without_retraining(tmp_path, c
     assert card["dataset"]["path"] == str(data / "train-at-limits" / "sm09")
     assert card["training"]["config"]["max_minutes"] == 2
     # its command reproduces the training: the set's budget besides the defaults
-    assert "--max-epochs 3 --max-minutes 2 --restarts 2 --out" in card["training"]["command"]
+    assert ("--max-epochs 3 --max-minutes 2 --restarts 2 --tnr 0.99 --out"
+            in card["training"]["command"])
+    assert card["training"]["calibration"]["after"]["TNR"] >= 0.99
     assert (out / "testsets" / "sm09-balanced.npz").exists()
     assert (out / "testsets" / "sm10-balanced.npz").exists()  # judged through 9's network
     assert json.loads((out / "nn-1cm" / "set.json").read_text()) == {"margin_m": 0.01,

@@ -94,7 +94,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     config = TrainConfig(seed=args.seed, hidden=tuple(args.hidden), max_epochs=args.max_epochs,
                          max_minutes=args.max_minutes, device=args.device,
-                         restarts=args.restarts)
+                         restarts=args.restarts, tnr=args.tnr)
     model = train_model(args.data, args.out, method=args.method, margin=args.margin,
                         config=config, command="sca-gym " + shlex.join(sys.argv[1:]),
                         progress=not args.quiet, kernel_size=args.kernel_size,
@@ -250,6 +250,8 @@ def register(sub) -> None:
                    help="per initialisation (with --restarts)")
     p.add_argument("--restarts", type=int, default=1, help="nn: train from this many "
                    "initialisations, keep the best by validation accuracy")
+    p.add_argument("--tnr", type=float, help="nn: then move Gamma's zero so that this share "
+                   "of the validation records' collided ones is called collided (e.g. 0.99)")
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--threads", type=int, help="CPU threads of torch (default: torch's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -16,7 +16,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from ..learning.report import METHODS, merge_reports, run_report, run_set_report
 
     config = TrainConfig(max_epochs=args.max_epochs, max_minutes=args.max_minutes,
-                         restarts=args.restarts)
+                         restarts=args.restarts, tnr=args.tnr)
     if args.merge:
         merge_reports(args.merge, args.out, args.replace)
     elif args.recipe:
@@ -125,6 +125,8 @@ def register(sub) -> None:
                    help="a network's training stops after this many minutes")
     p.add_argument("--restarts", type=int, default=1, help="each split's network from "
                    "this many initialisations, the best by validation accuracy kept")
+    p.add_argument("--tnr", type=float, help="each split's network with Gamma's zero moved "
+                   "to this true-negative rate on its validation records")
     p.add_argument("--merge", nargs="+", metavar="REPORT_JSON",
                    help="instead of running: merge these report.json files (same settings, "
                         "e.g. one run per method or per core) into --out, with the tables")

@@ -109,15 +109,22 @@ class Recipe:
         spec = self.sets[name]
         return int(spec.get("restarts_of", {}).get(str(number), spec.get("restarts", 1)))
 
+    def tnr(self, name: str, number: int) -> float | None:
+        """The validation TNR Gamma's zero is moved to (``tnr_of``, then the set's
+        ``tnr``; None: not moved; :mod:`sca_gym.learning.calibration`)."""
+        spec = self.sets[name]
+        value = spec.get("tnr_of", {}).get(str(number), spec.get("tnr"))
+        return None if value is None else float(value)
+
     def point_pairs(self, name: str, number: int) -> list[str] | None:
         """The named point distances of an nn-points network (None: all 169)."""
         return self.sets[name].get("point_pairs_of", {}).get(str(number))
 
     def networks(self, name: str) -> dict[str, dict]:
-        """{"K": {"method", "hidden", "point_pairs"[, "points_geometry", "restarts"]}}: set
-        ``name``'s network of each of its trained submodels and how it trains (``sca-gym
-        report --recipe`` runs Table VI on them, and merges rows per submodel); a points
-        network's points sit on the recipe geometry's shapes."""
+        """{"K": {"method", "hidden", "point_pairs"[, "points_geometry", "restarts", "tnr"]}}:
+        set ``name``'s network of each of its trained submodels and how it trains
+        (``sca-gym report --recipe`` runs Table VI on them, and merges rows per
+        submodel); a points network's points sit on the recipe geometry's shapes."""
         out = {}
         for k in self.sets[name]["submodels"]:
             method = self.method(name, k)
@@ -127,6 +134,8 @@ class Recipe:
                 out[str(k)]["points_geometry"] = self.geometry
             if self.restarts(name, k) != 1:  # (absent at 1: earlier reports compare)
                 out[str(k)]["restarts"] = self.restarts(name, k)
+            if self.tnr(name, k) is not None:
+                out[str(k)]["tnr"] = self.tnr(name, k)
         return out
 
     def tested(self) -> list[int]:
@@ -229,6 +238,7 @@ def _up_to_date(card_path: str, config: dict, data_hash: str, method: str = "nn"
             and trained.get("hidden") == list(config["hidden"])
             and trained.get("seed") == config["seed"]
             and trained.get("restarts", 1) == config.get("restarts", 1)
+            and trained.get("tnr") == config.get("tnr")
             and card.get("dataset", {}).get("content_hash") == data_hash)
 
 
@@ -240,7 +250,7 @@ def _options_besides_defaults(config, recipe: Recipe) -> list[str]:
 
     default = TrainConfig()
     flags = [(f"--{name.replace('_', '-')}", getattr(config, name))
-             for name in ("seed", "max_epochs", "max_minutes", "restarts")
+             for name in ("seed", "max_epochs", "max_minutes", "restarts", "tnr")
              if getattr(config, name) != getattr(default, name)]
     if recipe.torch_threads:
         flags.append(("--threads", recipe.torch_threads))
@@ -324,7 +334,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
             config = TrainConfig(seed=int(spec.get("seed", 0)), hidden=recipe.hidden(name, k),
                                  max_epochs=int(spec.get("max_epochs", 400)),
                                  max_minutes=float(spec.get("max_minutes", max_minutes)),
-                                 restarts=recipe.restarts(name, k))
+                                 restarts=recipe.restarts(name, k), tnr=recipe.tnr(name, k))
             card_path = model_files(target, k)[1]
             method, pairs = recipe.method(name, k), recipe.point_pairs(name, k)
             if not _up_to_date(card_path, config.to_dict(), data_hash, method, pairs,

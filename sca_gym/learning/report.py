@@ -153,7 +153,7 @@ def run_report(data_root: str, out_dir: str, methods: tuple[str, ...] = METHODS,
         entry["dim"] = x.shape[1]
         spec = (networks or {}).get(str(k), {})
         own = {key: (tuple(v) if key == "hidden" else v) for key, v in spec.items()
-               if key in ("hidden", "restarts")}  # the set's training of this network
+               if key in ("hidden", "restarts", "tnr")}  # the set's training of this one
         config_k = TrainConfig(**{**config.to_dict(), **own}) if own else config
         held = {kind: _held_out_set(p, data, margin)
                 for kind, p in (held_out or {}).get(k, {}).items()}

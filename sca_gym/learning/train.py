@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .calibration import calibrate_tnr
 from .checkpoint import (
     CHECKPOINT_MINUTES,
     checkpoint_path,
@@ -56,14 +57,12 @@ class TrainConfig:
     schedule: str = "plateau"  #: "plateau" (halve on stalls) or "cosine" (to 0 at max_epochs)
     device: str = "auto"  #: "auto" (CUDA when present), "cpu" or "cuda"
     restarts: int = 1  #: initialisations tried, the best by validation accuracy kept
+    tnr: float | None = None  #: Gamma's zero moved to this validation TNR (calibration.py)
 
     def to_dict(self) -> dict:
-        """The options; ``restarts`` only when not 1, so that the records of runs from
-        before it existed (report settings, checkpoints, cards) compare."""
-        out = asdict(self)
-        if self.restarts == 1:
-            del out["restarts"]
-        return out
+        """The options less ``restarts=1`` and ``tnr=None``: earlier records compare."""
+        unset = (("restarts", 1), ("tnr", None))
+        return {k: v for k, v in asdict(self).items() if (k, v) not in unset}
 
 
 def _device(name: str):
@@ -107,6 +106,9 @@ def train_network(features: np.ndarray, collided: np.ndarray,
             for r, path in enumerate(restart_checkpoints(checkpoint, config.restarts))]
     kept = max(range(len(runs)), key=lambda r: runs[r][1]["val_accuracy"])  # first of ties
     network, info = runs[kept]
+    if config.tnr is not None:  # on the validation rows, after the choice of restart
+        val = _split(len(x), config)[0]
+        info["calibration"] = calibrate_tnr(network, x[val], y[val], config.tnr)
     if config.restarts > 1:
         info["restarts"] = [{"init_seed": config.seed + RESTART_SEED_STEP * r,
                              **{k: i[k] for k in ("val_accuracy", "epochs", "seconds")}}
@@ -119,6 +121,13 @@ def train_network(features: np.ndarray, collided: np.ndarray,
 RESTART_SEED_STEP = 1000
 
 
+def _split(n: int, config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(validation, training) rows of n records: drawn with ``config.seed``."""
+    order = np.random.default_rng(config.seed).permutation(n)
+    n_val = max(1, int(round(config.val_share * n)))
+    return order[:n_val], order[n_val:]
+
+
 def _train_once(x: np.ndarray, y: np.ndarray, config: TrainConfig, restart: int,
                 progress: bool, checkpoint: str | None, checkpoint_minutes: float,
                 log) -> tuple[Network, dict]:
@@ -128,10 +137,7 @@ def _train_once(x: np.ndarray, y: np.ndarray, config: TrainConfig, restart: int,
 
     init_seed = config.seed + RESTART_SEED_STEP * restart
     torch.manual_seed(init_seed)
-    rng = np.random.default_rng(config.seed)
-    order = rng.permutation(len(x))
-    n_val = max(1, int(round(config.val_share * len(x))))
-    val, train = order[:n_val], order[n_val:]
+    val, train = _split(len(x), config)
     device = _device(config.device)
     target = torch.as_tensor(np.where(y, 0, 1), dtype=torch.long)  # 0 collided, 1 free
     u = 2.0 * x - 1.0  # centred inputs, folded back into layer 1 below
@@ -241,16 +247,16 @@ def _train_once(x: np.ndarray, y: np.ndarray, config: TrainConfig, restart: int,
     network = Network(weights, biases)
     info = {"epochs": len(history), "best_epoch": best_epoch, "val_accuracy": best_acc,
             "seconds": time.perf_counter() - t0, "train_samples": len(train),
-            "val_samples": n_val, "device": str(device), "history": history,
+            "val_samples": len(val), "device": str(device), "history": history,
             **({"resumed_after_epochs": resumed} if resumed else {})}
     return network, info
 
 
 def _dataset_summary(paths: list[str], data) -> dict:
     m = data.manifest
-    parts = {"parts": m["parts"]} if "parts" in m else {}
     return {"path": paths[0] if len(paths) == 1 else paths,
-            "content_hash": data.content_hash, "records": len(data), **parts,
+            "content_hash": data.content_hash, "records": len(data),
+            **({"parts": m["parts"]} if "parts" in m else {}),
             "config": m["config"], "config_key": m["config_key"], "counts": m["counts"],
             "departure_from_uniform": m.get("departure_from_uniform"),
             "code_version": m.get("code_version")}
@@ -260,9 +266,8 @@ def sampling(config) -> str:
     """How a dataset's postures were drawn: ``uniform`` (every sample kept), ``rejection``
     (uniform proposals kept while their bucket's quota is open, the authors' protocol)
     or ``perturbation`` (rejection, plus perturbations of boundary postures)."""
-    if config.uniform:
-        return "uniform"
-    return "rejection" if config.balance == "none" else "perturbation"
+    return ("uniform" if config.uniform else
+            "rejection" if config.balance == "none" else "perturbation")
 
 
 def sampling_record(config) -> dict:
