@@ -1,5 +1,5 @@
 """Data and learning: dataset, pickup-postures, pack, train, evaluate, models, rebuild,
-stamp-weights."""
+calibrate, stamp-weights."""
 
 from __future__ import annotations
 
@@ -155,6 +155,35 @@ def cmd_rebuild(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    import shlex
+    import shutil
+
+    from ..boundary.boundary import models_folder
+    from ..learning.false_free import calibrate_folder
+    from ..learning.recipe import RECIPE, Recipe, calibration_sets
+
+    path = args.recipe or os.path.join(os.path.dirname(models_folder()), RECIPE)
+    recipe = Recipe.read(path)
+    if args.set not in recipe.sets:
+        raise ValueError(f"{path} has no model set {args.set!r}; one of {sorted(recipe.sets)}")
+    source = args.model_dir or os.path.join(os.path.dirname(os.path.abspath(path)), args.set)
+    out = args.out or os.path.join(RESULTS, "models", args.set)
+    rates, sets = calibration_sets(recipe, args.set, args.data_root, args.submodels,
+                                   args.workers, progress=not args.quiet)
+    if not rates:
+        raise ValueError(f"set {args.set} of {path} moves no network's zero (no "
+                         f"false_free_of{' for these submodels' if args.submodels else ''})")
+    if os.path.abspath(out) != os.path.abspath(source):
+        shutil.copytree(source, out, dirs_exist_ok=True)  # the set, then its zeros moved
+    command = shlex.join(["sca-gym", "calibrate", "--recipe", path, "--set", args.set,
+                          "--model-dir", source, "--out", out])
+    calibrate_folder(out, rates, sets, recipe.sets[args.set].get("mirrored", []),
+                     robot_of(args), command=command)
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_stamp_weights(args: argparse.Namespace) -> int:
     from ..learning.model import stamp_weights
 
@@ -288,6 +317,19 @@ def register(sub) -> None:
                    "(default: every one of the recipe)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_rebuild)
+    p = sub.add_parser("calibrate", help="move Gamma's zero to a recipe's false-free "
+                       "rates on uniform collided calibration sets (false_free_of)")
+    p.add_argument("--recipe", help="recipe file (default: the shipped icub_v2_5 one)")
+    p.add_argument("--set", default="nn-1cm", help="the recipe's model set")
+    p.add_argument("--model-dir", help="the trained set (default: the recipe's folder/SET)")
+    p.add_argument("--out", help="where the calibrated set goes (default: "
+                   "results/models/SET; the shipped one is written only when named)")
+    p.add_argument("--data-root", default="data", help="calibration sets go to "
+                   "DATA_ROOT/calibration/smNN")
+    p.add_argument("--workers", type=int, default=2, help="dataset worker processes")
+    p.add_argument("--submodels", type=int, nargs="+", help="these networks only")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_calibrate)
     p = sub.add_parser("stamp-weights", help="add the weights' SHA-256 to model cards that "
                        "lack one (only for weights known to be the cards' own)")
     p.add_argument("folder", help="model folder (smNN.npz + smNN.json)")

@@ -40,6 +40,9 @@ class Recipe:
     tests: dict  #: kind -> dataset options of a held-out set
     sets: dict  #: set name -> {"margin", "submodels", "hidden", "hidden_of", ...}
     geometry: str = "exact"
+    #: dataset options of the calibration sets a set's ``false_free_of`` moves Gamma's
+    #: zero on (uniform collided postures drawn apart from the held-out sets)
+    calibration: dict | None = None
     torch_threads: int | None = None  #: CPU threads torch trains with (None: torch's)
     root: str = ""  #: the recipe's folder: an extra part's anchors ``file`` is under it
 
@@ -54,7 +57,8 @@ class Recipe:
         if missing:
             raise ValueError(f"{path}: the recipe lacks {sorted(missing)}")
         return cls(raw["train"], raw["tests"], raw["sets"], raw.get("geometry", "exact"),
-                   raw.get("torch_threads"), os.path.dirname(os.path.abspath(path)))
+                   raw.get("calibration"), raw.get("torch_threads"),
+                   os.path.dirname(os.path.abspath(path)))
 
     def train_options(self, number: int, name: str | None = None) -> dict:
         """Dataset options of submodel ``number``'s training set (in set ``name``)."""
@@ -115,6 +119,20 @@ class Recipe:
         spec = self.sets[name]
         value = spec.get("tnr_of", {}).get(str(number), spec.get("tnr"))
         return None if value is None else float(value)
+
+    def false_free(self, name: str) -> dict[int, float]:
+        """{network's submodel: the uniform false-free rate its zero is moved to} of set
+        ``name`` (``false_free_of``; :mod:`sca_gym.learning.false_free`)."""
+        rates = {int(k): float(v) for k, v in self.sets[name].get("false_free_of", {}).items()}
+        if rates and self.calibration is None:
+            raise ValueError(f"set {name} moves Gamma's zero to a false-free rate "
+                             "(false_free_of), but the recipe has no \"calibration\" "
+                             "datasets to measure it on")
+        return rates
+
+    def calibration_folder(self, data_root: str, number: int) -> str:
+        """Submodel ``number``'s calibration set: ``DATA_ROOT/calibration[-<geometry>]/smNN``."""
+        return os.path.join(data_root, "calibration" + self.suffix, f"sm{number:02d}")
 
     def point_pairs(self, name: str, number: int) -> list[str] | None:
         """The named point distances of an nn-points network (None: all 169)."""
@@ -259,6 +277,26 @@ def _options_besides_defaults(config, recipe: Recipe) -> list[str]:
             for part in (flag, str(int(value)) if float(value).is_integer() else str(value))]
 
 
+def calibration_sets(recipe: Recipe, name: str, data_root: str, only: list[int] | None,
+                     workers: int = 2, progress: bool = True,
+                     log: Callable[[str], None] = print) -> tuple[dict[int, float],
+                                                                  dict[int, str]]:
+    """Set ``name``'s false-free rates ({network: rate}, for the submodels ``only``)
+    and the calibration sets of the submodels those networks serve ({submodel:
+    folder}), generated or resumed under ``data_root``."""
+    from ..dataset import generate_dataset
+    from .false_free import served
+
+    rates = {k: r for k, r in recipe.false_free(name).items() if only is None or k in only}
+    mirrored = recipe.sets[name].get("mirrored", [])
+    folders = {}
+    for m in sorted({m for k in rates for m in served(k, mirrored)}):
+        folders[m] = recipe.calibration_folder(data_root, m)
+        generate_dataset(_config(m, recipe.calibration, recipe.geometry), folders[m],
+                         workers=workers, progress=progress, log=log)
+    return rates, folders
+
+
 def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 2,
             max_minutes: float = 15.0, progress: bool = True,
             log: Callable[[str], None] = print, only: list[int] | None = None,
@@ -274,6 +312,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
     from ..io import write_json
     from ..robot import ICub
     from .evaluate import evaluate_model
+    from .false_free import calibrate_folder
     from .model import load_model, model_files
     from .train import TrainConfig, train_model
 
@@ -371,4 +410,11 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                        if extra_commands else {})}
             write_json(model.card, card_path)
             cards.setdefault(name, {})[k] = model.card
+        rates, calibration = calibration_sets(recipe, name, data_root, only, workers,
+                                              progress, log)
+        for k in calibrate_folder(target, rates, calibration, spec.get("mirrored", []),
+                                  robot, log=log, command=shlex.join(
+                                      ["sca-gym", "calibrate", "--recipe", _shown(recipe_path),
+                                       "--set", name, "--model-dir", _shown(target)])):
+            cards[name][k] = load_model(target, k, robot).card  # zero moved, rescored
     return cards
