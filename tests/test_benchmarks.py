@@ -134,6 +134,7 @@ def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
     report = run(runs=1, time_limit=1.0, mesh_time_limit=5.0, names=["arms-1"],
                  out_dir=str(tmp_path), progress=False)
     assert report["queries"] == ["arms-1"] and report["runs"] == 1
+    assert report["models"] == os.path.join("models", "icub_v2_5", "nn-1cm")
     assert {"learned/RRTConnect", "learned-guided/GuidedRRTConnect",
             "mesh/RRTConnect"} <= set(report["summary"])
     assert report["summary"]["learned-guided/GuidedRRTConnect"]["sampler_calls"] > 0
@@ -165,6 +166,19 @@ def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
     s = report["summary"]["learned/RRTConnect"]
     assert s["median_total_s"] == pytest.approx(s["median_solve_s"]
                                                 + s["median_simplification_s"])
+
+
+def test_bench_plan_checks_with_the_named_model_set(tmp_path):
+    # --models: the learned checker's networks come from that folder (here the 3 cm
+    # set, whose Gamma refuses more postures near the body than the 1 cm one's)
+    from sca_gym.benchmarks.plan import run
+
+    report = run(runs=1, time_limit=0.5, names=["arms-1"], out_dir=str(tmp_path),
+                 progress=False, configs=["learned"], models="models/icub_v2_5/nn-3cm")
+    assert report["models"] == os.path.join("models", "icub_v2_5", "nn-3cm")
+    assert json.loads((tmp_path / "plan.json").read_text())["models"] == report["models"]
+    settings = json.loads((tmp_path / "partial.json").read_text())["settings"]
+    assert settings["models"] == "models/icub_v2_5/nn-3cm"
 
 
 def test_bench_widths_times_each_width_against_the_first(tmp_path, capsys):

@@ -111,10 +111,13 @@ _RENAMED = {"kBITstar": "BITstar"}
 def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
         mesh_time_limit: float = 30.0, queries: str | None = None, names=None,
         seed: int = 0, resolution: float = 0.01, out_dir: str = "results/bench/plan",
-        progress: bool = True, configs=None) -> dict:
-    """Run the benchmark; writes ``out_dir``/{plan.json, plan.png, *.log}."""
+        progress: bool = True, configs=None, models: str = "icub_v2_5") -> dict:
+    """Run the benchmark; writes ``out_dir``/{plan.json, plan.png, *.log}. The learned
+    and hybrid checkers use the 1 cm set of ``models`` (a shipped model set's name or
+    a model folder)."""
     from ompl import util as ou
 
+    from sca_gym.boundary import Boundary
     from sca_gym.planners import (
         HybridValidity,
         JointSpaceProblem,
@@ -136,8 +139,10 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
                          f"{[q['name'] for q in data['queries']]}")
     checker = MeshChecker(robot)
     os.makedirs(out_dir, exist_ok=True)
-    settings = {"runs": runs, "time_limit": time_limit, "mesh_time_limit": mesh_time_limit,
-                "seed": seed, "resolution": resolution, "queries": data["queries"]}
+    boundary = Boundary.load(models, "1cm", robot, backend="native")
+    settings = {"models": models, "runs": runs, "time_limit": time_limit,
+                "mesh_time_limit": mesh_time_limit, "seed": seed, "resolution": resolution,
+                "queries": data["queries"]}
     partial_path = os.path.join(out_dir, "partial.json")
     done = _resume(partial_path, settings)
     rows = [r for rs in done.values() for r in rs]
@@ -152,8 +157,8 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
     for query, config in tqdm(jobs, desc="bench plan", disable=not progress):
         problem = JointSpaceProblem(robot, query["preset"])
         validity = (MeshValidity(problem, checker) if config == "mesh"
-                    else HybridValidity(problem, checker=checker) if config == "hybrid"
-                    else LearnedValidity(problem))
+                    else HybridValidity(problem, boundary, checker=checker)
+                    if config == "hybrid" else LearnedValidity(problem, boundary))
         budget = mesh_time_limit if config == "mesh" else time_limit
         key = f"{query['name']}-{config}"
         ends = [problem.reduce(np.array(query[k])) for k in ("start", "goal")]
@@ -199,6 +204,7 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
             done[key].append(rec)
         write_json({"settings": settings, "done": done}, partial_path)  # resumable
     report = _summarise(rows, chosen, runs, time_limit, mesh_time_limit, resolution, logs)
+    report["models"] = os.path.relpath(boundary.folder)  # the learned checkers' networks
     report["runs_detail"] = rows
     write_json(report, os.path.join(out_dir, "plan.json"))
     _plot(report, os.path.join(out_dir, "plan.png"))

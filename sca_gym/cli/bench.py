@@ -75,7 +75,8 @@ def cmd_bench_plan(args: argparse.Namespace) -> int:
 
     run(robot_of(args), runs=args.runs, time_limit=args.time, mesh_time_limit=args.mesh_time,
         queries=args.queries, names=args.query, seed=args.seed, resolution=args.resolution,
-        out_dir=args.out_dir, progress=not args.quiet, configs=args.configs)
+        out_dir=args.out_dir, progress=not args.quiet, configs=args.configs,
+        models=args.models)
     return 0
 
 
@@ -187,6 +188,8 @@ def register(sub) -> None:
     p.add_argument("--configs", nargs="+", choices=("learned", "learned-guided", "mesh",
                                                     "hybrid"),
                    help="checker configurations to run (default: all)")
+    p.add_argument("--models", default="icub_v2_5", help="shipped model set or folder "
+                   "(its 1 cm networks: the learned and hybrid checkers)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resolution", type=float, default=0.01,
                    help="path verification step (rad)")
