@@ -161,7 +161,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     from ..boundary.boundary import models_folder
     from ..learning.false_free import calibrate_folder
-    from ..learning.recipe import RECIPE, Recipe, calibration_sets
+    from ..learning.recipe import RECIPE, Recipe, calibration_sets, shown_path
 
     path = args.recipe or os.path.join(os.path.dirname(models_folder()), RECIPE)
     recipe = Recipe.read(path)
@@ -176,8 +176,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                          f"false_free_of{' for these submodels' if args.submodels else ''})")
     if os.path.abspath(out) != os.path.abspath(source):
         shutil.copytree(source, out, dirs_exist_ok=True)  # the set, then its zeros moved
-    command = shlex.join(["sca-gym", "calibrate", "--recipe", path, "--set", args.set,
-                          "--model-dir", source, "--out", out])
+    command = shlex.join(["sca-gym", "calibrate", "--recipe", shown_path(path), "--set",
+                          args.set, "--model-dir", shown_path(source), "--out", shown_path(out)])
     calibrate_folder(out, rates, sets, recipe.sets[args.set].get("mirrored", []),
                      robot_of(args), command=command)
     print(f"wrote {out}")

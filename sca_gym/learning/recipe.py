@@ -220,11 +220,11 @@ def _extra_part(recipe: Recipe, robot, data_root: str, number: int, extra: dict,
     generate_dataset(config, folder, workers=workers, progress=progress, log=log,
                      anchors=anchors)
     return folder, [*commands, ["sca-gym", "dataset", "--submodel", str(number),
-                                *_dataset_args(opts), "--around", _shown(anchors_file),
+                                *_dataset_args(opts), "--around", shown_path(anchors_file),
                                 "--out", folder]]
 
 
-def _shown(path: str) -> str:
+def shown_path(path: str) -> str:
     """``path`` as a card shows it: relative to the working directory when under it (no
     machine's absolute path in a shipped card)."""
     rel = os.path.relpath(path)
@@ -414,7 +414,7 @@ def rebuild(recipe_path: str, out: str, data_root: str = "data", workers: int = 
                                               progress, log)
         for k in calibrate_folder(target, rates, calibration, spec.get("mirrored", []),
                                   robot, log=log, command=shlex.join(
-                                      ["sca-gym", "calibrate", "--recipe", _shown(recipe_path),
-                                       "--set", name, "--model-dir", _shown(target)])):
+                                      ["sca-gym", "calibrate", "--recipe", shown_path(recipe_path),
+                                       "--set", name, "--model-dir", shown_path(target)])):
             cards[name][k] = load_model(target, k, robot).card  # zero moved, rescored
     return cards
