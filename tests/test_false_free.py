@@ -140,3 +140,22 @@ def test_cli_calibrate_moves_a_trained_sets_zero_into_another_folder(tmp_path, c
     assert _run(tmp_path, recipe, "calibrate", "--set", "nn-1cm", "--model-dir", source,
                 "--out", str(tmp_path / "calibrated")) == 2
     assert 'no "calibration" datasets' in capsys.readouterr().err
+
+
+def test_the_shipped_1cm_set_calls_at_most_2_percent_of_uniform_collided_postures_free():
+    # The false-free target on the committed collided held-out sets (5000 uniform
+    # collided postures per submodel), through Boundary.load() as users get it; the arm
+    # networks carry the recipe's calibration, which no held-out set took part in.
+    import os
+
+    from sca_gym import Boundary
+    from sca_gym.learning.evaluate import evaluate_boundary
+    from sca_gym.learning.recipe import Recipe
+
+    boundary = Boundary.load()
+    root = os.path.dirname(boundary.folder)
+    for k, rate in Recipe.read(os.path.join(root, "recipe.json")).false_free("nn-1cm").items():
+        assert boundary.cards[k][RECORD]["false_free"] == rate
+    for k in range(1, 11):
+        path = os.path.join(root, "testsets", f"sm{k:02d}-collided.npz")
+        assert evaluate_boundary(boundary, k, path)["false_free_rate"] <= 0.02, k
