@@ -76,6 +76,7 @@ def test_bench_ik_reports_table_iii_with_pictures(tmp_path, capsys):
     assert set(report["methods"]) == {"none-15", "learned-15", "learned-15-rows",
                                       "jacobian-15", "jacobian-30"}
     assert report["damping"] == 0.02
+    assert report["models"] == "icub_v2_5/nn-1cm"  # a shipped set, by its name
     for row in report["methods"].values():
         assert set(row["median_ms"]) == {"daqp", "osqp", "proxsuite"}
         assert row["median_ms_warm"] > 0
@@ -166,6 +167,13 @@ def test_bench_plan_writes_ompl_logs_json_and_png(tmp_path, capsys):
     s = report["summary"]["learned/RRTConnect"]
     assert s["median_total_s"] == pytest.approx(s["median_solve_s"]
                                                 + s["median_simplification_s"])
+
+
+def test_a_report_names_a_model_folder_as_given():
+    from sca_gym.boundary.boundary import models_label
+
+    assert models_label("icub_v2_5", "3cm") == "icub_v2_5/nn-3cm"
+    assert models_label("models/icub_v2_5/nn-3cm", "1cm") == "models/icub_v2_5/nn-3cm"
 
 
 def test_bench_plan_checks_with_the_named_model_set(tmp_path):

@@ -23,6 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..boundary import Boundary
+from ..boundary.boundary import models_label
 from ..io import save_figure
 from ..qp import SOLVERS
 from ..safety_filter import SafetyFilter
@@ -106,7 +107,7 @@ def run(episodes: int = 100, seed: int = 0, timing_episodes: int = 5,
     boundary = Boundary.load(models, model_margin, backend="native", dtype=np.float32)
     boundary.gamma_and_grad(boundary.robot.zero().astype(np.float32))  # compile first
     report = {"benchmark": "safety filter on a random policy", "episodes": episodes,
-              "seed": seed, "models": f"{models}/nn-{model_margin}",
+              "seed": seed, "models": models_label(models, model_margin),
               "gamma_margin": {str(k): v for k, v in margin.items()} if isinstance(
                   margin, dict) else margin, "envs": {}}
     for env_id in ENVS:

@@ -29,6 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..boundary import Boundary
+from ..boundary.boundary import models_label
 from ..ik import DifferentialIK, LearnedCollision, NoCollision, RepulsionCollision, pickup
 from ..io import save_figure
 from ..mesh_checker import MeshChecker
@@ -94,7 +95,7 @@ def run(robot: ICub, trials: int = 1000, seed: int = 0, solver: str = "daqp",
               "trials": trials, "seed": seed, "box_range_m": [list(r) for r in box_range],
               "damping": damping,
               "default_solver": solver, "timing_trials": min(timing_trials, trials),
-              "models": f"{models}/nn-{model_margin}", "gamma_margin": gamma_margin,
+              "models": models_label(models, model_margin), "gamma_margin": gamma_margin,
               "contact_threshold_m": CONTACT, "machine": platform.processor() or
               platform.machine(), "methods": {}}
     for m, row in rows.items():

@@ -28,6 +28,12 @@ _ALIASES = {"numba": "native"}
 SET_FILE = "set.json"
 
 
+def models_label(name: str = "icub_v2_5", margin: str = "1cm") -> str:
+    """How a report names a model set: ``<name>/nn-<margin>`` for a shipped one, the
+    folder itself when ``name`` is one."""
+    return name if os.path.isdir(name) else f"{name}/nn-{margin}"
+
+
 def models_folder(name: str = "icub_v2_5", margin: str = "1cm") -> str:
     """Folder of a shipped model set: ``models/<name>/nn-<margin>``, or ``name`` itself
     when it is a folder."""
