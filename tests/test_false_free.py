@@ -136,6 +136,14 @@ def test_cli_calibrate_moves_a_trained_sets_zero_into_another_folder(tmp_path, c
     assert (tmp_path / "calibrated" / "set.json").exists()
     assert weights_hash(dict(np.load(npz))) == before
     assert RECORD not in load_model(source, 9).card
+    # a set of postures collided below 1 cm cannot calibrate a 3 cm network
+    from sca_gym.learning.false_free import calibrate
+
+    model = load_model(source, 9)
+    model.card["thresholds_m"]["collided"] = 0.03
+    path = str(tmp_path / "data" / "calibration" / "sm09")
+    with pytest.raises(ValueError, match="cannot calibrate a network of the 0.03 m"):
+        calibrate(model, 0.05, {9: (path, load_dataset(path))})
     del recipe["calibration"]
     assert _run(tmp_path, recipe, "calibrate", "--set", "nn-1cm", "--model-dir", source,
                 "--out", str(tmp_path / "calibrated")) == 2

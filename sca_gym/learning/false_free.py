@@ -90,6 +90,10 @@ def calibrate(model: BoundaryModel, rate: float, sets: dict[int, tuple[str, obje
             raise ValueError(f"a calibration set of submodel {number} is in the "
                              f"{data.config.geometry!r} geometry, the model learned "
                              f"{model.geometry!r}")
+        if data.config.margin < model.margin:  # (collided below its own margin only)
+            raise ValueError(f"{path} holds postures collided below "
+                             f"{data.config.margin} m; it cannot calibrate a network of the "
+                             f"{model.margin} m threshold: draw one at that margin")
         collided = data.collided(model.margin)
         if not collided.any():
             raise ValueError(f"the calibration set of submodel {number} holds no posture "
