@@ -103,9 +103,18 @@ def test_filter_keeps_the_robot_out_of_the_collision_it_is_driven_into(boundary)
     assert plain_cost > 10 and safe_cost == 0
     assert info["filter"]["modified"] and info["filter"]["change"] > 0
     # the submodels the filter governs (submodel 8, leg vs leg, no active joint moves:
-    # its Gamma stays what it is at home, below a margin of 8)
+    # its Gamma stays what it is at home, below a margin of 8) end above every Gamma of
+    # a collided posture of that set. (Not at the margin itself: pressed on, the rows'
+    # right-hand side sits at its floor, reached 0.63 below the margin, and SM1 settles
+    # ~1 below it; docs/accuracy-study.md, "The false-free target".)
+    from sca_gym.dataset import load_dataset
+    from sca_gym.dataset.sampler import submodel_postures
+    from sca_gym.submodels import submodel
+
+    data = load_dataset(collided)
+    top = boundary.gamma(submodel_postures(boundary.robot, submodel(1), data.features))[:, 0]
     gamma = boundary.gamma(safe.unwrapped.posture())
-    assert gamma[safe.controlled].min() > margin - 0.5
+    assert gamma[safe.controlled].min() > top.max()
 
 
 def test_filter_stops_the_robot_when_its_qp_is_infeasible(boundary):
