@@ -87,6 +87,23 @@ def test_gamma_margins_trade_false_free_for_rejected_free(robot, capsys):
     assert "| all collided |" in capsys.readouterr().out
 
 
+def test_a_copy_of_a_model_set_is_judged_on_the_shipped_held_out_sets(tmp_path, capsys):
+    # `sca-gym models --models FOLDER` for a set with no testsets folder beside it (a
+    # calibrated copy under results/, say): the mirrored rows and the collided sets'
+    # false-free rates come from the shipped held-out sets, as for the shipped set
+    import shutil
+
+    from sca_gym.cli import main
+
+    shutil.copytree(models_folder("icub_v2_5", "1cm"), tmp_path / "nn-1cm")
+    tables = []
+    for models in ("icub_v2_5", str(tmp_path / "nn-1cm")):
+        assert main(["models", "--models", models]) == 0
+        tables.append(capsys.readouterr().out.split("\n", 1)[1])
+    assert tables[0] == tables[1]
+    assert "| 5 | mirror of 3 | - | 0." in tables[1]
+
+
 def test_model_agreement_is_the_cards_false_free_rate_for_an_exact_model(robot):
     # The cross-geometry measure, on a model of the exact meshes, is its own metrics:
     # the meshes' collided postures it calls free are 1 - TNR of its card.

@@ -23,9 +23,13 @@ def _cell(v, digits: int = 4) -> str:
 def testsets_folder(boundary) -> str:
     """The held-out sets beside a model set: ``testsets`` for the exact meshes,
     ``testsets-<geometry>`` for another ground-truth geometry (as ``sca-gym rebuild``
-    writes them)."""
-    suffix = "" if boundary.geometry == "exact" else f"-{boundary.geometry}"
-    return os.path.join(os.path.dirname(boundary.folder), "testsets" + suffix)
+    writes them); for a set with none beside it (a copy under ``results/``, say), the
+    shipped ones of its robot."""
+    from ..collision_pairs import model_dir
+
+    name = "testsets" + ("" if boundary.geometry == "exact" else f"-{boundary.geometry}")
+    beside = os.path.join(os.path.dirname(boundary.folder), name)
+    return beside if os.path.isdir(beside) else os.path.join(model_dir(boundary.robot), name)
 
 
 def models_table(boundary) -> str:
