@@ -18,6 +18,7 @@ calibration to another rate, or on other data, starts from the trained network a
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import numpy as np
@@ -118,8 +119,6 @@ def calibrate(model: BoundaryModel, rate: float, sets: dict[int, tuple[str, obje
 def rescore_card(model: BoundaryModel) -> None:
     """Evaluate again each held-out metric ``model``'s card records (its dataset, at its
     margin), after a change of the zero."""
-    import os
-
     from .evaluate import evaluate_model
 
     for kind, old in model.card.get("metrics", {}).items():
