@@ -139,7 +139,13 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
                          f"{[q['name'] for q in data['queries']]}")
     checker = MeshChecker(robot)
     os.makedirs(out_dir, exist_ok=True)
-    boundary = Boundary.load(models, "1cm", robot, backend="native")
+    configs = list(CONFIGS) if configs is None else list(configs)
+    unknown = set(configs) - set(CONFIGS)
+    if unknown:
+        raise ValueError(f"unknown configurations {sorted(unknown)}; of {list(CONFIGS)}")
+    # the learned and hybrid checkers' networks (none to load for mesh checking alone)
+    boundary = (Boundary.load(models, "1cm", robot, backend="native")
+                if set(configs) - {"mesh"} else None)
     settings = {"models": models, "runs": runs, "time_limit": time_limit,
                 "mesh_time_limit": mesh_time_limit, "seed": seed, "resolution": resolution,
                 "queries": data["queries"]}
@@ -147,10 +153,6 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
     done = _resume(partial_path, settings)
     rows = [r for rs in done.values() for r in rs]
     logs = [os.path.join(out_dir, f"{key}.log") for key in done]
-    configs = list(CONFIGS) if configs is None else list(configs)
-    unknown = set(configs) - set(CONFIGS)
-    if unknown:
-        raise ValueError(f"unknown configurations {sorted(unknown)}; of {list(CONFIGS)}")
     jobs = [(q, c) for q in chosen for c in configs if f"{q['name']}-{c}" not in done]
     if done:
         print(f"resuming: {len(done)} query/config pairs already done in {partial_path}")
@@ -204,7 +206,7 @@ def run(robot: ICub | None = None, runs: int = 3, time_limit: float = 10.0,
             done[key].append(rec)
         write_json({"settings": settings, "done": done}, partial_path)  # resumable
     report = _summarise(rows, chosen, runs, time_limit, mesh_time_limit, resolution, logs)
-    report["models"] = os.path.relpath(boundary.folder)  # the learned checkers' networks
+    report["models"] = None if boundary is None else os.path.relpath(boundary.folder)
     report["runs_detail"] = rows
     write_json(report, os.path.join(out_dir, "plan.json"))
     _plot(report, os.path.join(out_dir, "plan.png"))

@@ -34,6 +34,12 @@ def tnr_offset(gamma_collided: np.ndarray, tnr: float) -> float:
     return max(0.0, float(g[math.ceil(tnr * g.size) - 1]))
 
 
+def shift_zero(network: Network, b: float) -> None:
+    """Gamma' = Gamma - b (in place), folded into the free output's bias; the next
+    float above b, so that Gamma = b itself lands on the collided side."""
+    network.biases[-1][FREE_OUTPUT] -= np.nextafter(b, np.inf) if b > 0 else 0.0
+
+
 def calibrate_tnr(network: Network, x: np.ndarray, collided: np.ndarray,
                   tnr: float) -> dict:
     """Shift ``network``'s zero (in place) so that records ``x`` (N, dim), labels
@@ -42,8 +48,7 @@ def calibrate_tnr(network: Network, x: np.ndarray, collided: np.ndarray,
     collided = np.asarray(collided, dtype=bool)
     gamma = network.gamma(x)
     b = tnr_offset(gamma[collided], tnr)
-    # (the next float up: Gamma = b itself lands on the collided side after the shift)
-    network.biases[-1][FREE_OUTPUT] -= np.nextafter(b, np.inf) if b > 0 else 0.0
+    shift_zero(network, b)
     before, after = confusion(collided, gamma), confusion(collided, network.gamma(x))
     keys = ("accuracy", "TPR", "TNR")
     return {"tnr": tnr, "offset": b, "records": int(len(x)),

@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..submodels import SUBMODELS, submodel
-from .calibration import tnr_offset
+from .calibration import shift_zero, tnr_offset
 from .model import BoundaryModel, load_model
 from .network import FREE_OUTPUT, Network
 from .points_network import PointsNetwork
@@ -80,7 +80,7 @@ def calibrate(model: BoundaryModel, rate: float, sets: dict[int, tuple[str, obje
     record: the rate, the offset b, the bias it replaced and, per dataset, its hash and
     the rates before and after."""
     restore(model)
-    gammas = {}
+    xs, gammas = {}, {}  # per set: its collided records' features, their trained Gamma
     for number, (path, data) in sets.items():
         if data.config.submodel != number:
             raise ValueError(f"{path} holds submodel {data.config.submodel}, not {number}")
@@ -99,18 +99,17 @@ def calibrate(model: BoundaryModel, rate: float, sets: dict[int, tuple[str, obje
         if not collided.any():
             raise ValueError(f"the calibration set of submodel {number} holds no posture "
                              f"collided at {model.margin} m")
-        gammas[number] = partner_gamma(model, number, data.features[collided])
+        xs[number] = data.features[collided]
+        gammas[number] = partner_gamma(model, number, xs[number])
     b = max(false_free_offset(g, rate) for g in gammas.values())
-    bias = _mlp(model).biases[-1]
-    before = float(bias[FREE_OUTPUT])
-    # (the next float up: Gamma = b itself lands on the collided side after the shift)
-    bias[FREE_OUTPUT] -= np.nextafter(b, np.inf) if b > 0 else 0.0
+    before = float(_mlp(model).biases[-1][FREE_OUTPUT])
+    shift_zero(_mlp(model), b)
     record = {"false_free": rate, "offset": b, "free_bias_before": before, "sets": {
         str(number): {"dataset": path, "content_hash": data.content_hash,
-                      "collided": int(len(gammas[number])),
+                      "collided": int(len(xs[number])),
                       "false_free_before": float(np.mean(gammas[number] > 0)),
-                      "false_free_after": float(np.mean(partner_gamma(
-                          model, number, data.features[data.collided(model.margin)]) > 0))}
+                      "false_free_after": float(np.mean(
+                          partner_gamma(model, number, xs[number]) > 0))}
         for number, (path, data) in sets.items()}}
     model.card[RECORD] = record
     return record
